@@ -1,0 +1,217 @@
+"""The robot description: a URDF parsed into constant data (Pinocchio-style "model").
+
+A :class:`RobotDescription` holds what never changes during a run: the URDF text, Pinocchio's
+numeric model (with the drive armature set), the end-effector frame, the joint limits and the
+joint-side friction parameters of eq. (6). Workspaces and symbolic Functions live elsewhere.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ospnn.config import FrictionConfig
+
+ROBOTS_DIR = Path(__file__).parent / "robots"
+SHIPPED_ROBOTS = {"puma560": ROBOTS_DIR / "puma560.urdf"}
+OSPNN_NAMESPACE = "https://ospnn.invalid/urdf-extensions"
+OSPNN_DRIVE_TAG = "ospnn:drive"  # <drive> in OSPNN_NAMESPACE, declared as xmlns:ospnn
+
+
+class ModelError(ValueError):
+    """The robot description (URDF file, frame name, drive data) is unusable."""
+
+
+@dataclass(frozen=True)
+class FrictionParameters:
+    """Joint-side friction of eq. (6), per joint (arrays of shape (nv,), SI units).
+
+    ``coulomb_pos`` applies for dq > 0 and ``coulomb_neg`` (a magnitude) for dq < 0, so the
+    published asymmetric Tc+ / Tc- are used as measured: the motor turns at G dq, so for a
+    negative gear ratio positive joint motion meets the motor's Tc- and vice versa.
+    """
+
+    viscous: np.ndarray
+    """tau_vis = G^2 B (N m s/rad)."""
+    coulomb_pos: np.ndarray
+    """|G| Tc for positive joint velocity (N m)."""
+    coulomb_neg: np.ndarray
+    """|G| Tc for negative joint velocity, as a magnitude (N m)."""
+    stiction_pos: np.ndarray
+    """Extra breakaway torque at zero velocity for dq > 0 (N m)."""
+    stiction_neg: np.ndarray
+    """Extra breakaway torque at zero velocity for dq < 0, magnitude (N m)."""
+    decay: float
+    """tau_dec (s^2/rad^2): the Stribeck term decays as exp(-tau_dec dq^2)."""
+    sign_smoothing_velocity: float
+    """sgn(v) is tanh(v / this) (rad/s); 0 means the exact sign."""
+    enabled: bool = True
+
+    def as_dict(self) -> dict:
+        return {
+            k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()
+        }
+
+
+@dataclass(frozen=True)
+class RobotDescription:
+    """Constant description of a fixed-base serial robot loaded from a URDF."""
+
+    name: str
+    urdf_path: Path
+    urdf_text: str
+    frame: str
+    pin_model: pin.Model
+    joint_names: tuple[str, ...]
+    lower: np.ndarray
+    """Joint position limits (rad), shape (nq,)."""
+    upper: np.ndarray
+    armature: np.ndarray
+    """Drive armature G^2 Jm on M's diagonal (kg m^2), shape (nv,)."""
+    gear_ratio: np.ndarray
+    """Gear ratios G (motor turns per joint turn, signed); 1 where the URDF has no drive data."""
+    friction: FrictionParameters
+
+    @property
+    def nq(self) -> int:
+        return self.pin_model.nq
+
+    @property
+    def nv(self) -> int:
+        return self.pin_model.nv
+
+    @property
+    def frame_id(self) -> int:
+        return self.pin_model.getFrameId(self.frame)
+
+
+def resolve_urdf(robot: str | Path) -> Path:
+    """Map a shipped robot name or a path to an existing URDF file."""
+    if isinstance(robot, str) and robot in SHIPPED_ROBOTS:
+        return SHIPPED_ROBOTS[robot]
+    path = Path(robot)
+    if not path.is_file():
+        raise ModelError(
+            f"no URDF file at '{robot}' (shipped robots: {', '.join(sorted(SHIPPED_ROBOTS))})"
+        )
+    return path
+
+
+def load_description(
+    robot: str | Path = "puma560", frame: str = "ee", friction: FrictionConfig | None = None
+) -> RobotDescription:
+    """Parse a URDF (shipped name or path) into a :class:`RobotDescription`.
+
+    Raises :class:`ModelError` for a missing or malformed file, a model Pinocchio rejects, a
+    frame that does not exist, joints other than 1-DoF (nq != nv) or malformed drive data.
+    """
+    friction = friction or FrictionConfig()
+    path = resolve_urdf(robot)
+    text = path.read_text()
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise ModelError(f"{path}: malformed URDF XML: {exc}") from exc
+    if root.tag != "robot":
+        raise ModelError(f"{path}: the root element is <{root.tag}>, a URDF needs <robot>")
+    try:
+        model = pin.buildModelFromXML(text)
+    except (RuntimeError, ValueError) as exc:
+        raise ModelError(f"{path}: Pinocchio cannot build a model: {exc}") from exc
+    if model.nq != model.nv or model.nv == 0:
+        raise ModelError(
+            f"{path}: ospnn needs 1-DoF revolute/prismatic joints (nq == nv > 0); "
+            f"this URDF gives nq = {model.nq}, nv = {model.nv}"
+        )
+    if not model.existFrame(frame):
+        names = sorted({f.name for f in model.frames})
+        raise ModelError(f"{path}: no frame named '{frame}' (frames: {', '.join(names)})")
+    joint_names = tuple(model.names[1:])
+    drives = _read_drives(root, path, joint_names)
+    gear = np.array([drives[j]["gear_ratio"] if j in drives else 1.0 for j in joint_names])
+    armature = np.array(
+        [drives[j]["gear_ratio"] ** 2 * drives[j]["motor_inertia"] if j in drives else 0.0
+         for j in joint_names]
+    )
+    model.armature[:] = armature
+    friction_params = _friction_parameters(model, joint_names, drives, gear, friction)
+    return RobotDescription(
+        name=root.get("name", path.stem),
+        urdf_path=path.resolve(),
+        urdf_text=text,
+        frame=frame,
+        pin_model=model,
+        joint_names=joint_names,
+        lower=np.array(model.lowerPositionLimit),
+        upper=np.array(model.upperPositionLimit),
+        armature=armature,
+        gear_ratio=gear,
+        friction=friction_params,
+    )
+
+
+_DRIVE_FIELDS = (
+    "gear_ratio",
+    "motor_inertia",
+    "motor_viscous",
+    "motor_coulomb_pos",
+    "motor_coulomb_neg",
+)
+
+
+def _read_drives(root: ET.Element, path: Path, joint_names) -> dict[str, dict[str, float]]:
+    drives: dict[str, dict[str, float]] = {}
+    for element in root.iter(f"{{{OSPNN_NAMESPACE}}}drive"):
+        joint = element.get("joint")
+        if joint not in joint_names:
+            raise ModelError(f"{path}: <{OSPNN_DRIVE_TAG}> names unknown joint {joint!r}")
+        values = {}
+        for name in _DRIVE_FIELDS:
+            raw = element.get(name)
+            try:
+                values[name] = float(raw)
+            except (TypeError, ValueError):
+                raise ModelError(
+                    f"{path}: <{OSPNN_DRIVE_TAG} joint={joint!r}> attribute {name}={raw!r} "
+                    "is missing or not a number"
+                ) from None
+            if not math.isfinite(values[name]):
+                raise ModelError(f"{path}: {joint}.{name} = {raw!r} is not finite")
+        if values["gear_ratio"] == 0 or values["motor_inertia"] < 0 or values["motor_viscous"] < 0:
+            raise ModelError(f"{path}: {joint}: gear_ratio must be non-zero, inertia and viscous >= 0")
+        drives[joint] = values
+    return drives
+
+
+def _friction_parameters(model, joint_names, drives, gear, cfg: FrictionConfig) -> FrictionParameters:
+    viscous, c_pos, c_neg = [], [], []
+    for k, joint in enumerate(joint_names):
+        if joint in drives:
+            d = drives[joint]
+            viscous.append(d["gear_ratio"] ** 2 * d["motor_viscous"])
+            # the motor turns at G dq: for G < 0, positive joint motion is negative motor motion
+            forward, backward = abs(d["motor_coulomb_pos"]), abs(d["motor_coulomb_neg"])
+            if d["gear_ratio"] < 0:
+                forward, backward = backward, forward
+            c_pos.append(abs(d["gear_ratio"]) * forward)
+            c_neg.append(abs(d["gear_ratio"]) * backward)
+        else:  # standard URDF <dynamics damping friction>, symmetric
+            viscous.append(float(model.damping[k]))
+            c_pos.append(float(model.friction[k]))
+            c_neg.append(float(model.friction[k]))
+    c_pos, c_neg = np.array(c_pos), np.array(c_neg)
+    return FrictionParameters(
+        viscous=np.array(viscous),
+        coulomb_pos=c_pos,
+        coulomb_neg=c_neg,
+        stiction_pos=cfg.stiction_ratio * c_pos,
+        stiction_neg=cfg.stiction_ratio * c_neg,
+        decay=1.0 / cfg.stribeck_velocity**2,
+        sign_smoothing_velocity=cfg.sign_smoothing_velocity,
+        enabled=cfg.enabled,
+    )

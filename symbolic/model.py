@@ -1,0 +1,274 @@
+"""The symbolic robot model: Pinocchio's algorithms on CasADi SX, cached, with numpy accessors.
+
+``load_model`` runs the pipeline URDF -> :class:`~symbolic.description.RobotDescription` ->
+native ``ospnn-derive`` (Pinocchio on SX, cached by content) -> friction and operational-space
+expressions -> :class:`SymbolicModel`, whose methods return numpy arrays and whose
+``functions`` mapping holds the CasADi Functions for code generation.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Mapping
+
+import casadi as ca
+import numpy as np
+
+from ospnn import progress
+from ospnn.cache import building_entry, cache_root, content_key, verify_manifest, write_manifest
+from ospnn.config import Config, FrictionConfig, ModelConfig
+from symbolic import native
+from symbolic.description import RobotDescription, load_description
+from symbolic.friction import friction_expression
+from symbolic.operational import operational_terms, pose_error
+
+DERIVED_BY_NATIVE = ("M", "C", "g", "rnea", "aba", "fk", "J", "Jdot")
+DERIVATION_VERSION = 1  # bump when the meaning of a cached entry changes
+
+
+class ModelInputError(ValueError):
+    """A numeric input (configuration, velocity, torque, ...) has the wrong shape or is not finite."""
+
+
+class SingularPoseError(ValueError):
+    """The Jacobian is (near) singular at the requested configuration."""
+
+    def __init__(self, q: np.ndarray, condition: float, limit: float):
+        self.q = np.asarray(q)
+        self.condition = condition
+        super().__init__(
+            f"the Jacobian is near-singular at q = {np.array2string(self.q, precision=6)} rad: "
+            f"cond(J) = {condition:.3g} exceeds the limit {limit:.3g} "
+            "(model.max_jacobian_condition)"
+        )
+
+
+@dataclass(frozen=True)
+class SymbolicModel:
+    """CasADi Functions of a robot's dynamics with numpy accessors (SI units throughout).
+
+    Joint quantities have shape (nv,) (rad, rad/s, N m); operational quantities shape (6,):
+    the end-effector origin's position/velocity (m, m/s) then orientation/angular velocity
+    (rad, rad/s) in base axes; operational forces F are (N, N, N, N m, N m, N m).
+    """
+
+    description: RobotDescription
+    functions: Mapping[str, ca.Function]
+    max_jacobian_condition: float
+    info: dict = field(default_factory=dict)
+
+    # -- joint space ---------------------------------------------------------------------
+    def M(self, q) -> np.ndarray:
+        """Joint-space inertia M(q), armature included (kg m^2), shape (nv, nv)."""
+        return self._call("M", self._q(q))
+
+    def C(self, q, dq) -> np.ndarray:
+        """Coriolis/centrifugal matrix C(q, dq) (Christoffel form, Ṁ = C + Cᵀ), shape (nv, nv)."""
+        return self._call("C", self._q(q), self._v("dq", dq))
+
+    def g(self, q) -> np.ndarray:
+        """Gravity torque g(q) (N m), shape (nv,): the torque that holds the arm still."""
+        return self._call("g", self._q(q))
+
+    def rnea(self, q, dq, ddq) -> np.ndarray:
+        """Inverse dynamics M ddq + C dq + g (N m), shape (nv,), friction excluded."""
+        return self._call("rnea", self._q(q), self._v("dq", dq), self._v("ddq", ddq))
+
+    def aba(self, q, dq, tau) -> np.ndarray:
+        """Rigid-body forward dynamics M⁻¹(tau − C dq − g) (rad/s^2), shape (nv,), no friction."""
+        return self._call("aba", self._q(q), self._v("dq", dq), self._v("tau", tau))
+
+    def forward_dynamics(self, q, dq, tau) -> np.ndarray:
+        """Plant acceleration with friction: aba(q, dq, tau − tau_f(dq)) (rad/s^2), shape (nv,)."""
+        return self._call("forward_dynamics", self._q(q), self._v("dq", dq), self._v("tau", tau))
+
+    def tau_f(self, dq) -> np.ndarray:
+        """Joint friction torque, eq. (6) (N m), shape (nv,)."""
+        return self._call("tau_f", self._v("dq", dq))
+
+    # -- kinematics ----------------------------------------------------------------------
+    def fk(self, q) -> np.ndarray:
+        """End-effector pose in the base frame, 4x4 homogeneous matrix (m)."""
+        return self._call("fk", self._q(q))
+
+    def J(self, q) -> np.ndarray:
+        """Geometric Jacobian (LOCAL_WORLD_ALIGNED), shape (6, nv): rows v (m/s), ω (rad/s)."""
+        return self._call("J", self._q(q))
+
+    def Jdot(self, q, dq) -> np.ndarray:
+        """Time derivative of J along dq, shape (6, nv)."""
+        return self._call("Jdot", self._q(q), self._v("dq", dq))
+
+    def jacobian_condition(self, q) -> float:
+        """cond(J(q)) in the 2-norm; inf where J is exactly singular."""
+        return float(np.linalg.cond(self.J(q)))
+
+    # -- operational space ---------------------------------------------------------------
+    def Mx(self, q) -> np.ndarray:
+        """Operational inertia Mx = J⁻ᵀ M J⁻¹, eq. (2), shape (6, 6)."""
+        return self._call("Mx", self._q_regular(q))
+
+    def Bx(self, q, dq) -> np.ndarray:
+        """Operational Coriolis matrix Bx = [J⁻ᵀ C − Mx J̇] J⁻¹, eq. (3), shape (6, 6)."""
+        return self._call("Bx", self._q_regular(q), self._v("dq", dq))
+
+    def gx(self, q) -> np.ndarray:
+        """Operational gravity gx = J⁻ᵀ g, eq. (4), shape (6,)."""
+        return self._call("gx", self._q_regular(q))
+
+    def fx(self, q, dq) -> np.ndarray:
+        """Operational friction fx = J⁻ᵀ tau_f(dq), eq. (5), shape (6,)."""
+        return self._call("fx", self._q_regular(q), self._v("dq", dq))
+
+    def Mx_dot(self, q, dq) -> np.ndarray:
+        """Ṁx along dq, shape (6, 6)."""
+        return self._call("Mx_dot", self._q_regular(q), self._v("dq", dq))
+
+    def pose_error(self, q, p_des, R_des) -> np.ndarray:
+        """e = [p_d − p; log(R_d Rᵀ)] (m, rad), shape (6,)."""
+        R_des = np.asarray(R_des, dtype=float)
+        if R_des.shape != (3, 3) or not np.all(np.isfinite(R_des)):
+            raise ModelInputError(f"R_des must be a finite 3x3 rotation matrix, got {R_des!r}")
+        return self._call("pose_error", self._q(q), self._vector("p_des", p_des, 3), R_des)
+
+    # -- helpers -------------------------------------------------------------------------
+    @property
+    def nv(self) -> int:
+        return self.description.nv
+
+    def instruction_counts(self) -> dict[str, int]:
+        """SX instruction count of each Function (a measure of expression size)."""
+        return {name: int(f.n_instructions()) for name, f in self.functions.items()}
+
+    def _call(self, name: str, *args) -> np.ndarray:
+        out = self.functions[name](*args)
+        out = np.array(out, dtype=float)
+        return out[:, 0] if out.ndim == 2 and out.shape[1] == 1 else out
+
+    @staticmethod
+    def _vector(name: str, value, n: int) -> np.ndarray:
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ModelInputError(f"{name} must be a vector of {n} numbers, got {value!r}") from None
+        if arr.shape != (n,):
+            raise ModelInputError(f"{name} must have shape ({n},), got shape {arr.shape}: {value!r}")
+        if not np.all(np.isfinite(arr)):
+            raise ModelInputError(f"{name} must be finite, got {arr!r}")
+        return arr
+
+    def _q(self, q) -> np.ndarray:
+        return self._vector("q", q, self.description.nq)
+
+    def _v(self, name: str, v) -> np.ndarray:
+        return self._vector(name, v, self.description.nv)
+
+    def _q_regular(self, q) -> np.ndarray:
+        q = self._q(q)
+        cond = self.jacobian_condition(q)
+        if not cond <= self.max_jacobian_condition:
+            raise SingularPoseError(q, cond, self.max_jacobian_condition)
+        return q
+
+
+def load_model(
+    robot: str | Path | None = None,
+    *,
+    frame: str | None = None,
+    config: Config | None = None,
+) -> SymbolicModel:
+    """Load a robot (shipped name such as ``"puma560"`` or a URDF path) as a :class:`SymbolicModel`.
+
+    ``robot`` and ``frame`` override ``config.model``; friction comes from ``config.friction``.
+    The first call for a given URDF, frame and armature builds the native component (once per
+    installation) and runs it; later calls load the cached Functions.
+    """
+    config = config or Config()
+    model_cfg: ModelConfig = config.model
+    description = load_description(
+        robot if robot is not None else model_cfg.robot,
+        frame if frame is not None else model_cfg.frame,
+        config.friction,
+    )
+    t0 = time.perf_counter()
+    base, cache_status, entry = _joint_space_functions(description)
+    t_load = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    functions = dict(base)
+    functions.update(_derived_functions(description, base))
+    t_build = time.perf_counter() - t1
+    info = {
+        "cache": cache_status,
+        "cache_entry": str(entry),
+        "joint_space_seconds": t_load,
+        "operational_build_seconds": t_build,
+    }
+    return SymbolicModel(
+        description=description,
+        functions=MappingProxyType(functions),
+        max_jacobian_condition=model_cfg.max_jacobian_condition,
+        info=info,
+    )
+
+
+def _joint_space_functions(description: RobotDescription):
+    """Pinocchio's algorithms on SX, from the cache or from a fresh native run."""
+    tc = native.toolchain()
+    key = content_key(
+        "derived", DERIVATION_VERSION, description.urdf_text, description.frame,
+        description.armature.tolist(), native.build_key(tc),
+    )
+    entry = cache_root() / "derived" / key
+    status = "hit"
+    if entry.exists() and verify_manifest(entry) is None:
+        progress.report(f"cache entry {entry} is corrupt or incomplete: rebuilding it")
+    if verify_manifest(entry) is None:
+        status = "miss"
+        with progress.step(f"deriving {description.name} with Pinocchio on CasADi SX"):
+            with building_entry(entry) as tmp:
+                urdf_copy = tmp / "robot.urdf"
+                urdf_copy.write_text(description.urdf_text)
+                native.run_derive(urdf_copy, description.frame, description.armature.tolist(), tmp)
+                missing = [n for n in DERIVED_BY_NATIVE if not (tmp / f"{n}.casadi").is_file()]
+                if missing:
+                    raise native.NativeBuildError(f"ospnn-derive wrote no {', '.join(missing)}")
+                write_manifest(tmp, {"robot": description.name, "frame": description.frame})
+    try:
+        return {n: ca.Function.load(str(entry / f"{n}.casadi")) for n in DERIVED_BY_NATIVE}, status, entry
+    except RuntimeError as exc:
+        raise native.NativeBuildError(f"cannot load the cached Functions in {entry}: {exc}") from exc
+
+
+def _derived_functions(description: RobotDescription, base: dict) -> dict[str, ca.Function]:
+    """Friction, friction-inclusive forward dynamics and the operational-space terms."""
+    nv = description.nv
+    q = ca.SX.sym("q", description.nq)
+    dq = ca.SX.sym("dq", nv)
+    tau = ca.SX.sym("tau", nv)
+    tau_f = friction_expression(dq, description.friction)
+    M, C, g = base["M"](q), base["C"](q, dq), base["g"](q)
+    J, Jdot = base["J"](q), base["Jdot"](q, dq)
+    out = {
+        "tau_f": ca.Function("tau_f", [dq], [tau_f], ["dq"], ["tau_f"]),
+        "forward_dynamics": ca.Function(
+            "forward_dynamics", [q, dq, tau], [base["aba"](q, dq, tau - tau_f)],
+            ["q", "dq", "tau"], ["ddq"],
+        ),
+    }
+    p_des = ca.SX.sym("p_des", 3)
+    R_des = ca.SX.sym("R_des", 3, 3)
+    out["pose_error"] = ca.Function(
+        "pose_error", [q, p_des, R_des], [pose_error(base["fk"](q), p_des, R_des)],
+        ["q", "p_des", "R_des"], ["e"],
+    )
+    if nv == 6:
+        terms = operational_terms(q, dq, M, C, g, J, Jdot, tau_f)
+        out["Mx"] = ca.Function("Mx", [q], [terms["Mx"]], ["q"], ["Mx"])
+        out["Bx"] = ca.Function("Bx", [q, dq], [terms["Bx"]], ["q", "dq"], ["Bx"])
+        out["gx"] = ca.Function("gx", [q], [terms["gx"]], ["q"], ["gx"])
+        out["fx"] = ca.Function("fx", [q, dq], [terms["fx"]], ["q", "dq"], ["fx"])
+        out["Mx_dot"] = ca.Function("Mx_dot", [q, dq], [terms["Mx_dot"]], ["q", "dq"], ["Mx_dot"])
+    return out

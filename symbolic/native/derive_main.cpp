@@ -1,0 +1,106 @@
+// ospnn-derive: load a URDF, set the drive armature, cast the model to casadi::SX and write
+// Pinocchio's algorithms as serialized CasADi Functions.
+//
+//   ospnn-derive --urdf FILE --frame NAME --armature a1,...,anv --out DIR
+//   ospnn-derive --version
+//
+// Exit status 0 on success, 2 on bad arguments or input; the message goes to stderr.
+#include "derive.hpp"
+#include "pinocchio/parsers/urdf.hpp"
+
+#include <cstdlib>
+#include <iostream>
+#include <sstream>
+#include <stdexcept>
+#include <vector>
+
+namespace
+{
+  std::vector<double> parse_list(const std::string & text)
+  {
+    std::vector<double> values;
+    std::stringstream stream(text);
+    std::string item;
+    while (std::getline(stream, item, ','))
+    {
+      std::size_t used = 0;
+      values.push_back(std::stod(item, &used));
+      if (used != item.size())
+        throw std::invalid_argument("not a number: '" + item + "'");
+    }
+    return values;
+  }
+} // namespace
+
+int main(int argc, char ** argv)
+{
+  std::string urdf, frame, armature, out;
+  for (int i = 1; i < argc; ++i)
+  {
+    const std::string arg = argv[i];
+    if (arg == "--version")
+    {
+      std::cout << "pinocchio " << PINOCCHIO_VERSION << "\ncasadi "
+                << casadi::CasadiMeta::version() << "\n";
+      return 0;
+    }
+    if (i + 1 >= argc)
+    {
+      std::cerr << "ospnn-derive: " << arg << " needs a value\n";
+      return 2;
+    }
+    const std::string value = argv[++i];
+    if (arg == "--urdf")
+      urdf = value;
+    else if (arg == "--frame")
+      frame = value;
+    else if (arg == "--armature")
+      armature = value;
+    else if (arg == "--out")
+      out = value;
+    else
+    {
+      std::cerr << "ospnn-derive: unknown option " << arg << "\n";
+      return 2;
+    }
+  }
+  if (urdf.empty() || frame.empty() || out.empty())
+  {
+    std::cerr << "ospnn-derive: --urdf, --frame and --out are required\n";
+    return 2;
+  }
+  try
+  {
+    pinocchio::Model model;
+    pinocchio::urdf::buildModel(urdf, model);
+    if (!armature.empty())
+    {
+      const std::vector<double> values = parse_list(armature);
+      if (static_cast<int>(values.size()) != model.nv)
+      {
+        std::cerr << "ospnn-derive: --armature has " << values.size()
+                  << " values, the model has nv = " << model.nv << "\n";
+        return 2;
+      }
+      for (int k = 0; k < model.nv; ++k)
+        model.armature[k] = values[k];
+    }
+    if (!model.existFrame(frame))
+    {
+      std::cerr << "ospnn-derive: no frame named '" << frame << "' in " << urdf << "\n";
+      return 2;
+    }
+    const pinocchio::FrameIndex frame_id = model.getFrameId(frame);
+    ospnn_derive::derive_inertia(model, out);
+    ospnn_derive::derive_coriolis(model, out);
+    ospnn_derive::derive_gravity_rnea(model, out);
+    ospnn_derive::derive_aba(model, out);
+    ospnn_derive::derive_kinematics(model, frame_id, out);
+  }
+  catch (const std::exception & error)
+  {
+    std::cerr << "ospnn-derive: " << error.what() << "\n";
+    return 2;
+  }
+  return 0;
+}

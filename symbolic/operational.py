@@ -1,0 +1,57 @@
+"""Operational-space dynamics, eqs. (1)-(5), and the pose error, as CasADi expressions.
+
+x is the end-effector position and orientation (n = 6); its rate is the frame's twist
+ẋ = J q̇ with J the geometric Jacobian in LOCAL_WORLD_ALIGNED form (rows vx, vy, vz of the frame
+origin, then ωx, ωy, ωz, all in base axes). With J⁻¹ formed by a symbolic QR solve (casadi.solve):
+
+    Mx = J⁻ᵀ M J⁻¹                    (2)
+    Bx = [J⁻ᵀ B − Mx J̇] J⁻¹          (3)   B = Pinocchio's Coriolis matrix C (Christoffel)
+    gx = J⁻ᵀ g                        (4)
+    fx = J⁻ᵀ τf(q̇)                    (5)
+    Ṁx = ∂Mx/∂q · q̇                  (automatic differentiation along q̇)
+
+Orientation error for a desired orientation R_d: e_o = log(R_d Rᵀ)^∨, the rotation vector
+taking the current orientation to the desired one, in base axes. For constant R_d its rate is
+ė_o = −ω to first order in ‖e_o‖ (exactly −ω at e_o = 0), matching J's angular rows, so the
+controllers use ė = ẋd − J q̇ with zero desired angular velocity.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+
+def jacobian_inverse(J: ca.SX) -> ca.SX:
+    """J⁻¹ as an expression. Only valid away from singularities: callers check cond(J)."""
+    return ca.solve(J, ca.SX.eye(J.shape[0]))
+
+
+def operational_terms(q, dq, M, C, g, J, Jdot, tau_f) -> dict[str, ca.SX]:
+    """Mx, Bx, gx, fx and Ṁx (eqs. 2-5) from joint-space expressions in q and dq."""
+    Jinv = jacobian_inverse(J)
+    JinvT = Jinv.T
+    Mx = JinvT @ M @ Jinv
+    Mx = (Mx + Mx.T) / 2  # symmetric by construction; remove rounding asymmetry
+    Bx = (JinvT @ C - Mx @ Jdot) @ Jinv
+    gx = JinvT @ g
+    fx = JinvT @ tau_f
+    Mx_dot = ca.reshape(ca.jtimes(ca.vec(Mx), q, dq), Mx.shape)
+    return {"Mx": Mx, "Bx": Bx, "gx": gx, "fx": fx, "Mx_dot": Mx_dot}
+
+
+def rotation_log(R: ca.SX) -> ca.SX:
+    """Rotation vector (axis times angle, rad) of a rotation matrix, valid for angles < π."""
+    w = ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]) / 2  # sinθ · axis
+    s = ca.norm_2(w)
+    c = (ca.trace(R) - 1) / 2
+    theta = ca.atan2(s, c)
+    # θ / sinθ, with its series near θ = 0 where both vanish
+    ratio = ca.if_else(s < 1e-9, 1 + theta**2 / 6, theta / ca.fmax(s, 1e-300))
+    return ratio * w
+
+
+def pose_error(pose: ca.SX, p_des: ca.SX, R_des: ca.SX) -> ca.SX:
+    """e = [p_d − p; log(R_d Rᵀ)] (m, rad) from a 4x4 pose and the desired position/rotation."""
+    p = pose[0:3, 3]
+    R = pose[0:3, 0:3]
+    return ca.vertcat(p_des - p, rotation_log(R_des @ R.T))
