@@ -15,7 +15,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 setup: $(VENV)/.installed
-	$(PY) -m symbolic.native
+	$(VENV)/bin/ospnn native
 
 report: setup
 	$(VENV)/bin/ospnn model

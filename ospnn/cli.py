@@ -24,6 +24,36 @@ def _cmd_model(args) -> int:
     return 0
 
 
+def _cmd_native(args) -> int:
+    from symbolic import native
+
+    binary = native.ensure_built()
+    print(binary)
+    return 0
+
+
+def _cmd_simulate(args) -> int:
+    from ospnn.config import load_config
+    from sim.metrics import table1_text
+    from sim.study import run_study
+
+    config = load_config(args.config)
+    controllers = ("id", "pdg", "nn") if args.controller == "all" else (args.controller,)
+    summary, _ = run_study(config, controllers, args.out)
+    print(table1_text(summary["controllers"]))
+    print(f"outputs in {args.out}")
+    return 1 if any(m["diverged"] for m in summary["controllers"].values()) else 0
+
+
+def _cmd_bench(args) -> int:
+    from ospnn.config import load_config
+    from sim.bench import format_bench, run_bench
+
+    result = run_bench(load_config(args.config))
+    print(json.dumps(result, indent=2) if args.json else format_bench(result))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ospnn",
@@ -36,6 +66,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="TOML configuration file")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(run=_cmd_model)
+
+    p = sub.add_parser("simulate", help="the simulation study of section 4.1 (Table 1, Figs. 1-2)")
+    p.add_argument("--config", default=None, help="TOML configuration file")
+    p.add_argument("--controller", default="all", choices=("id", "pdg", "nn", "all"))
+    p.add_argument("--out", default="out/simulate", help="output folder (default out/simulate)")
+    p.set_defaults(run=_cmd_simulate)
+
+    p = sub.add_parser("bench", help="benchmark the compiled loop against the Python reference")
+    p.add_argument("--config", default=None, help="TOML configuration file")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.set_defaults(run=_cmd_bench)
+
+    p = sub.add_parser("native", help="build the native component now (otherwise built on first use)")
+    p.set_defaults(run=_cmd_native)
     return parser
 
 
@@ -43,15 +87,17 @@ def main(argv: list[str] | None = None) -> int:
     from ospnn.config import ConfigError
     from symbolic import ModelError, ModelInputError, SingularPoseError
     from symbolic.native import NativeBuildError
+    from sim.scenario import ScenarioError
+    from codegen.pipeline import CodegenError
 
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
-    except (ConfigError, ModelError, ModelInputError, SingularPoseError) as exc:
+    except (ConfigError, ModelError, ModelInputError, SingularPoseError, ScenarioError) as exc:
         print(f"ospnn {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except NativeBuildError as exc:
-        print(f"ospnn {args.command}: native component: {exc}", file=sys.stderr)
+    except (NativeBuildError, CodegenError) as exc:
+        print(f"ospnn {args.command}: build: {exc}", file=sys.stderr)
         return 2
 
 

@@ -72,12 +72,159 @@ class FrictionConfig:
         _positive(where, "sign_smoothing_velocity", self.sign_smoothing_velocity, allow_zero=True)
 
 
+QN = (0.0, math.pi / 4, -math.pi, 0.0, math.pi / 4, 0.0)
+
+
+@dataclass(frozen=True)
+class TrajectoryConfig:
+    """The paper's reference: a periodic circle of the end-effector position, constant orientation.
+
+    The circle is centred on the end-effector position at ``centre_configuration`` (the PUMA's
+    nominal pose qn), lies in ``plane`` (base axes) and starts at centre + radius * first
+    axis of the plane; the desired orientation is the one at ``centre_configuration``. The
+    angular speed ramps from 0 to 2 pi / period over ``ramp_time`` with a quintic blend, so
+    ẋd and ẍd start at zero (no step in ẍd).
+    """
+
+    radius: float = 0.1
+    """Circle radius (m)."""
+    period: float = 4.0
+    """Time for one revolution at full speed (s)."""
+    plane: str = "xy"
+    """Plane of the circle, base axes: 'xy', 'yz' or 'xz'."""
+    ramp_time: float = 1.0
+    """Smooth start: time over which the angular speed reaches its final value (s)."""
+    centre_configuration: tuple[float, ...] = QN
+    """Joint configuration (rad) whose end-effector position is the circle's centre."""
+    duration: float = 15.0
+    """Simulated time for inverse dynamics and PD + gravity (s), as in Fig. 1a-b."""
+    nn_duration: float = 60.0
+    """Simulated time for the NN controller (s), as in Fig. 1c."""
+    samples_checked: int = 360
+    """Points of the circle checked for reachability and singularity before simulating."""
+
+    def check(self, where: str) -> None:
+        _positive(where, "radius", self.radius)
+        _positive(where, "period", self.period)
+        _positive(where, "ramp_time", self.ramp_time, allow_zero=True)
+        _positive(where, "duration", self.duration)
+        _positive(where, "nn_duration", self.nn_duration)
+        _positive(where, "samples_checked", self.samples_checked, minimum=8)
+        if self.plane not in ("xy", "yz", "xz"):
+            raise ConfigError(f"'{where}.plane' must be 'xy', 'yz' or 'xz', got {self.plane!r}")
+
+
+@dataclass(frozen=True)
+class InverseDynamicsConfig:
+    """Operational-space inverse dynamics: F = Mx(ẍd + Kv ė + Kp e) + Bx ẋ + gx, τ = Jᵀ F."""
+
+    kp: tuple[float, ...] = (400.0,) * 6
+    """Stiffness per operational axis (1/s^2): x, y, z, then orientation about x, y, z."""
+    kv: tuple[float, ...] = (40.0,) * 6
+    """Damping per operational axis (1/s)."""
+
+    def check(self, where: str) -> None:
+        _gains(where, self)
+
+
+@dataclass(frozen=True)
+class PDGravityConfig:
+    """PD plus gravity compensation: τ = Jᵀ(Kp e + Kv ė) + g(q)."""
+
+    kp: tuple[float, ...] = (2000.0, 2000.0, 2000.0, 50.0, 50.0, 50.0)
+    """Operational stiffness: N/m for x, y, z; N m/rad for the orientation axes."""
+    kv: tuple[float, ...] = (100.0, 100.0, 100.0, 2.0, 2.0, 2.0)
+    """Operational damping: N s/m, then N m s/rad."""
+
+    def check(self, where: str) -> None:
+        _gains(where, self)
+
+
+@dataclass(frozen=True)
+class NNConfig:
+    """The paper's NN adaptive controller, eqs. (14)-(15) and weight laws (38)-(45).
+
+    F = Kv r + M̂x ẍr + B̂x ẋr + ĝx + f̂x, with four three-layer sigmoid networks whose inputs
+    are z_M = [1, q], z_B = [1, q, q̇], z_g = [1, q], z_f = [1, q̇]. Second-layer weights W start
+    at zero; first-layer weights V start uniformly random in [-v_init, v_init] (seeded), since
+    equal V would give every hidden unit the same update forever.
+    """
+
+    kv: tuple[float, ...] = (200.0, 200.0, 200.0, 5.0, 5.0, 5.0)
+    """Kv per operational axis: N s/m for x, y, z; N m s/rad for the orientation axes."""
+    lam: tuple[float, ...] = (20.0,) * 6
+    """Λ (1/s)."""
+    lam_i: tuple[float, ...] = (50.0,) * 6
+    """Λi (1/s^2)."""
+    hidden: tuple[int, ...] = (10, 10, 10, 10)
+    """Hidden nodes of the M, B, g and f networks."""
+    F: tuple[float, ...] = (5.0, 5.0, 50.0, 50.0)
+    """Second-layer adaptation gains F_M, F_B, F_g, F_f."""
+    G: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+    """First-layer adaptation gains G_M, G_B, G_g, G_f."""
+    kappa: float = 0.01
+    """e-modification gain κ > 0."""
+    v_init: float = 1.0
+    """Half-width of the uniform first-layer initialisation."""
+    seed: int = 2008
+    """Seed of the first-layer initialisation."""
+
+    def check(self, where: str) -> None:
+        for name in ("kv", "lam", "lam_i"):
+            _six(where, name, getattr(self, name))
+        for name in ("hidden", "F", "G"):
+            if len(getattr(self, name)) != 4:
+                raise ConfigError(f"'{where}.{name}' needs 4 values (M, B, g, f), got {getattr(self, name)!r}")
+            _positive(where, name, getattr(self, name))
+        _positive(where, "kappa", self.kappa)
+        _positive(where, "v_init", self.v_init)
+
+
+@dataclass(frozen=True)
+class ControllersConfig:
+    id: InverseDynamicsConfig = field(default_factory=InverseDynamicsConfig)
+    pdg: PDGravityConfig = field(default_factory=PDGravityConfig)
+    nn: NNConfig = field(default_factory=NNConfig)
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """The closed loop: plant integration, control rate, logging, divergence detection."""
+
+    control_rate: float = 1000.0
+    """Controller sampling rate (Hz); the torque is held between samples."""
+    substeps: int = 2
+    """RK4 steps of the plant per control period."""
+    log_decimation: int = 10
+    """Log every this many control periods."""
+    torque_limit: tuple[float, ...] = ()
+    """Joint torque saturation (N m), one per joint; empty for none."""
+    blowup_torque: float = 1.0e4
+    """A commanded torque above this (N m) stops the run as diverged."""
+    joint_limit_margin: float = 0.2
+    """Leaving the joint limits by more than this (rad) stops the run as diverged."""
+    stop_at_joint_limits: bool = True
+    """Whether a joint-limit excursion counts as divergence."""
+
+    def check(self, where: str) -> None:
+        _positive(where, "control_rate", self.control_rate)
+        _positive(where, "substeps", self.substeps)
+        _positive(where, "log_decimation", self.log_decimation)
+        _positive(where, "blowup_torque", self.blowup_torque)
+        _positive(where, "joint_limit_margin", self.joint_limit_margin, allow_zero=True)
+        if self.torque_limit:
+            _six(where, "torque_limit", self.torque_limit)
+
+
 @dataclass(frozen=True)
 class Config:
     """All of ospnn's settings. See the section classes for each field's meaning."""
 
     model: ModelConfig = field(default_factory=ModelConfig)
     friction: FrictionConfig = field(default_factory=FrictionConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    controllers: ControllersConfig = field(default_factory=ControllersConfig)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
 
     def to_dict(self) -> dict:
         """Plain nested dictionary (TOML/JSON-ready) of every resolved value."""
@@ -208,3 +355,14 @@ def _positive(where: str, name: str, value, *, allow_zero: bool = False, minimum
             raise ConfigError(f"'{key}' must be non-negative, got {value!r}")
         if not allow_zero and v <= 0:
             raise ConfigError(f"'{key}' must be positive, got {value!r}")
+
+
+def _six(where: str, name: str, value) -> None:
+    if len(value) != 6:
+        raise ConfigError(f"'{where}.{name}' needs 6 values (one per axis or joint), got {value!r}")
+    _positive(where, name, value)
+
+
+def _gains(where: str, section) -> None:
+    for name in ("kp", "kv"):
+        _six(where, name, getattr(section, name))

@@ -238,6 +238,3 @@ def run_derive(urdf: Path, frame: str, armature: list[float], out_dir: Path) -> 
         message = done.stderr.strip() or f"exit status {done.returncode}"
         raise NativeBuildError(f"{BINARY} failed on {urdf}: {message}")
 
-
-if __name__ == "__main__":  # `python -m symbolic.native`: the install step's native build
-    ensure_built()

@@ -1,0 +1,1 @@
+"""CasADi code generation: describe -> generate C -> compile -> load (see ``codegen.pipeline``)."""

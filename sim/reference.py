@@ -1,0 +1,203 @@
+"""The pure-Python reference loop: the same closed loop, written again with Pinocchio numerics.
+
+Nothing here uses the CasADi expressions: the plant is ``pin.aba`` with friction (6) in numpy,
+the controllers are numpy transcriptions of the equations, the pose error uses ``pin.log3``.
+Tests use it to cross-check the generated C loop; the benchmark uses it as the peer.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from codegen.controllers import NETWORKS, nn_initial_state, nn_layout
+from codegen.trajectory import circle
+from ospnn.config import Config
+from sim.compiled import STATUS, RunResult
+from sim.scenario import Scenario
+from symbolic.description import FrictionParameters, RobotDescription
+
+
+def friction_numpy(dq: np.ndarray, p: FrictionParameters) -> np.ndarray:
+    """Eq. (6) per joint (N m), same conventions as :mod:`symbolic.friction`."""
+    if not p.enabled:
+        return np.zeros_like(dq)
+    s = np.tanh(dq / p.sign_smoothing_velocity) if p.sign_smoothing_velocity > 0 else np.sign(dq)
+
+    def level(pos, neg):
+        return (pos + neg) / 2 * s + (pos - neg) / 2 * s**2
+
+    return p.viscous * dq + level(p.coulomb_pos, p.coulomb_neg) + level(p.stiction_pos, p.stiction_neg) * np.exp(-p.decay * dq**2)
+
+
+class _Robot:
+    """Pinocchio numeric evaluations at one state."""
+
+    def __init__(self, d: RobotDescription):
+        self.d = d
+        self.model = d.pin_model
+        self.data = self.model.createData()
+        self.fid = d.frame_id
+
+    def pose_J(self, q):
+        pin.framesForwardKinematics(self.model, self.data, q)
+        pose = self.data.oMf[self.fid]
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.fid, pin.LOCAL_WORLD_ALIGNED)
+        return pose.translation.copy(), pose.rotation.copy(), J
+
+    def operational(self, q, dq, J):
+        M = pin.crba(self.model, self.data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        C = pin.computeCoriolisMatrix(self.model, self.data, q, dq)
+        g = pin.computeGeneralizedGravity(self.model, self.data, q)
+        pin.computeJointJacobiansTimeVariation(self.model, self.data, q, dq)
+        pin.updateFramePlacements(self.model, self.data)
+        Jdot = pin.getFrameJacobianTimeVariation(self.model, self.data, self.fid, pin.LOCAL_WORLD_ALIGNED)
+        Jinv = np.linalg.inv(J)
+        Mx = Jinv.T @ M @ Jinv
+        Bx = (Jinv.T @ C - Mx @ Jdot) @ Jinv
+        gx = Jinv.T @ g
+        return Mx, Bx, gx
+
+    def gravity(self, q):
+        return pin.computeGeneralizedGravity(self.model, self.data, q)
+
+    def acceleration(self, q, dq, tau):
+        return pin.aba(self.model, self.data, q, dq, tau - friction_numpy(dq, self.d.friction))
+
+
+def _sigmoid(x):
+    return 1 / (1 + np.exp(-x))
+
+
+def _controller(name: str, robot: _Robot, scenario: Scenario, config: Config):
+    """Return (ctrl(q, dq, t, s) -> (tau, s_next, diag), s0) in numpy."""
+    c = scenario.circle
+    cc = config.controllers
+    dt = 1.0 / config.simulation.control_rate
+
+    def tracking(q, dq, t):
+        p_d, v_d, a_d = circle(t, c)
+        p, R, J = robot.pose_J(q)
+        e = np.concatenate([p_d - p, pin.log3(c.R_des @ R.T)])
+        xdot = J @ dq
+        xdot_d = np.concatenate([v_d, np.zeros(3)])
+        xddot_d = np.concatenate([a_d, np.zeros(3)])
+        return e, xdot_d - xdot, xdot, xdot_d, xddot_d, J
+
+    if name == "zero":
+        return (lambda q, dq, t, s: (np.zeros(len(q)), s, np.zeros(9))), np.zeros(1)
+    if name == "id":
+        kp, kv = np.array(cc.id.kp), np.array(cc.id.kv)
+
+        def ctrl(q, dq, t, s):
+            e, e_dot, xdot, _, xddot_d, J = tracking(q, dq, t)
+            Mx, Bx, gx = robot.operational(q, dq, J)
+            F = Mx @ (xddot_d + kv * e_dot + kp * e) + Bx @ xdot + gx
+            return J.T @ F, s, np.zeros(9)
+
+        return ctrl, np.zeros(1)
+    if name == "pdg":
+        kp, kv = np.array(cc.pdg.kp), np.array(cc.pdg.kv)
+
+        def ctrl(q, dq, t, s):
+            e, e_dot, _, _, _, J = tracking(q, dq, t)
+            return J.T @ (kp * e + kv * e_dot) + robot.gravity(q), s, np.zeros(9)
+
+        return ctrl, np.zeros(1)
+    if name == "nn":
+        cfg = cc.nn
+        n = robot.model.nv
+        layout = nn_layout(n, cfg)
+        sl = layout.slices()
+        lam, lam_i, kv = np.array(cfg.lam), np.array(cfg.lam_i), np.array(cfg.kv)
+
+        def ctrl(q, dq, t, s):
+            e, e_dot, _, xdot_d, xddot_d, J = tracking(q, dq, t)
+            eint = s[sl["eint"]]
+            r = e_dot + lam * e + lam_i * eint
+            xdot_r = xdot_d + lam * e + lam_i * eint
+            xddot_r = xddot_d + lam * e_dot + lam_i * e
+            r_norm = np.sqrt(r @ r + 1e-30)
+            z = {"M": np.r_[1.0, q], "B": np.r_[1.0, q, dq], "g": np.r_[1.0, q], "f": np.r_[1.0, dq]}
+            reg = {"M": np.outer(r, xddot_r).ravel(order="F"), "B": np.outer(r, xdot_r).ravel(order="F"), "g": r, "f": r}
+            F = kv * r
+            ds = [e]
+            wn, vn = [], []
+            for i, net in enumerate(NETWORKS):
+                k, l, m = layout.hidden[i], layout.inputs[i], layout.outputs[i]
+                W = s[sl[f"W_{net}"]].reshape((k, m), order="F")
+                V = s[sl[f"V_{net}"]].reshape((l, k), order="F")
+                sig = _sigmoid(V.T @ z[net])
+                y = W.T @ sig
+                if net == "M":
+                    F = F + y.reshape((n, n), order="F") @ xddot_r
+                elif net == "B":
+                    F = F + y.reshape((n, n), order="F") @ xdot_r
+                else:
+                    F = F + y
+                dW = cfg.F[i] * (np.outer(sig, reg[net]) - cfg.kappa * r_norm * W)
+                dV = cfg.G[i] * (np.outer(z[net], sig * (1 - sig) * (W @ reg[net])) - cfg.kappa * r_norm * V)
+                ds += [dW.ravel(order="F"), dV.ravel(order="F")]
+                wn.append(np.linalg.norm(W))
+                vn.append(np.linalg.norm(V))
+            return J.T @ F, s + dt * np.concatenate(ds), np.array(wn + vn + [np.linalg.norm(r)])
+
+        return ctrl, nn_initial_state(n, cfg)
+    raise ValueError(f"unknown controller {name!r}")
+
+
+def reference_run(d: RobotDescription, scenario: Scenario, config: Config, controller: str, duration: float) -> RunResult:
+    """The closed loop in Python; same sampling, hold, RK4, logging and divergence rules."""
+    sim = config.simulation
+    robot = _Robot(d)
+    ctrl, s = _controller(controller, robot, scenario, config)
+    dt = 1.0 / sim.control_rate
+    h = dt / sim.substeps
+    n_steps = int(round(duration * sim.control_rate))
+    q, dq = scenario.q0.copy(), scenario.dq0.copy()
+    tau_limit = np.array(sim.torque_limit) if sim.torque_limit else None
+    rows = []
+    status, detail, t_stop = 0, "", 0.0
+    start = time.perf_counter()
+    for k in range(n_steps + 1):
+        t = k * dt
+        tau, s_next, diag = ctrl(q, dq, t, s)
+        if not np.all(np.isfinite(tau)):
+            status = 1
+        elif np.max(np.abs(tau)) > sim.blowup_torque:
+            status = 3
+        if tau_limit is not None:
+            tau = np.clip(tau, -tau_limit, tau_limit)
+        if k % sim.log_decimation == 0:
+            p_d, _, _ = circle(t, scenario.circle)
+            p, R, _ = robot.pose_J(q)
+            e = np.concatenate([p_d - p, pin.log3(scenario.circle.R_des @ R.T)])
+            rows.append(np.concatenate([[t], q, dq, p, p_d, e, tau, diag]))
+        t_stop = t
+        if status or k == n_steps:
+            break
+        s = s_next
+        for _ in range(sim.substeps):
+            def f(x, v):
+                return v, robot.acceleration(x, v, tau)
+            k1q, k1v = f(q, dq)
+            k2q, k2v = f(q + h / 2 * k1q, dq + h / 2 * k1v)
+            k3q, k3v = f(q + h / 2 * k2q, dq + h / 2 * k2v)
+            k4q, k4v = f(q + h * k3q, dq + h * k3v)
+            q = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+            dq = dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+            status, t_stop = 1, (k + 1) * dt
+            break
+        if sim.stop_at_joint_limits and np.any((q < d.lower - sim.joint_limit_margin) | (q > d.upper + sim.joint_limit_margin)):
+            status, t_stop = 2, (k + 1) * dt
+            break
+    wall = time.perf_counter() - start
+    from sim.compiled import split_log
+
+    cols = split_log(np.array(rows), d.nv)
+    return RunResult(controller=controller, status=STATUS[status], t_stop=t_stop, detail=detail,
+                     s_final=s, wall_s=wall, meta={"reference": True}, **cols)
