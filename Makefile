@@ -19,6 +19,7 @@ setup: $(VENV)/.installed
 
 report: setup
 	$(VENV)/bin/ospnn model
+	$(VENV)/bin/ospnn simulate --out reports/out/simulate
 
 test: setup
 	$(VENV)/bin/pytest

@@ -118,10 +118,11 @@ class TrajectoryConfig:
 class InverseDynamicsConfig:
     """Operational-space inverse dynamics: F = Mx(ẍd + Kv ė + Kp e) + Bx ẋ + gx, τ = Jᵀ F."""
 
-    kp: tuple[float, ...] = (400.0,) * 6
-    """Stiffness per operational axis (1/s^2): x, y, z, then orientation about x, y, z."""
-    kv: tuple[float, ...] = (40.0,) * 6
-    """Damping per operational axis (1/s)."""
+    kp: tuple[float, ...] = (2500.0,) * 6
+    """Stiffness per operational axis (1/s^2): x, y, z, then orientation about x, y, z.
+    2500 gives ωn = 50 rad/s, well inside the 1 kHz sampling."""
+    kv: tuple[float, ...] = (100.0,) * 6
+    """Damping per operational axis (1/s); 2 sqrt(kp) is critical damping."""
 
     def check(self, where: str) -> None:
         _gains(where, self)
@@ -131,9 +132,9 @@ class InverseDynamicsConfig:
 class PDGravityConfig:
     """PD plus gravity compensation: τ = Jᵀ(Kp e + Kv ė) + g(q)."""
 
-    kp: tuple[float, ...] = (2000.0, 2000.0, 2000.0, 50.0, 50.0, 50.0)
+    kp: tuple[float, ...] = (5000.0, 5000.0, 5000.0, 100.0, 100.0, 100.0)
     """Operational stiffness: N/m for x, y, z; N m/rad for the orientation axes."""
-    kv: tuple[float, ...] = (100.0, 100.0, 100.0, 2.0, 2.0, 2.0)
+    kv: tuple[float, ...] = (300.0, 300.0, 300.0, 4.0, 4.0, 10.0)
     """Operational damping: N s/m, then N m s/rad."""
 
     def check(self, where: str) -> None:
@@ -150,19 +151,19 @@ class NNConfig:
     equal V would give every hidden unit the same update forever.
     """
 
-    kv: tuple[float, ...] = (200.0, 200.0, 200.0, 5.0, 5.0, 5.0)
+    kv: tuple[float, ...] = (300.0, 300.0, 300.0, 5.0, 5.0, 5.0)
     """Kv per operational axis: N s/m for x, y, z; N m s/rad for the orientation axes."""
-    lam: tuple[float, ...] = (20.0,) * 6
+    lam: tuple[float, ...] = (50.0,) * 6
     """Λ (1/s)."""
-    lam_i: tuple[float, ...] = (50.0,) * 6
+    lam_i: tuple[float, ...] = (1000.0,) * 6
     """Λi (1/s^2)."""
     hidden: tuple[int, ...] = (10, 10, 10, 10)
     """Hidden nodes of the M, B, g and f networks."""
-    F: tuple[float, ...] = (5.0, 5.0, 50.0, 50.0)
+    F: tuple[float, ...] = (100.0, 100.0, 2000.0, 1000.0)
     """Second-layer adaptation gains F_M, F_B, F_g, F_f."""
-    G: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+    G: tuple[float, ...] = (5.0, 5.0, 5.0, 5.0)
     """First-layer adaptation gains G_M, G_B, G_g, G_f."""
-    kappa: float = 0.01
+    kappa: float = 0.03
     """e-modification gain κ > 0."""
     v_init: float = 1.0
     """Half-width of the uniform first-layer initialisation."""
@@ -182,6 +183,11 @@ class NNConfig:
 
 @dataclass(frozen=True)
 class ControllersConfig:
+    """Gains of the three controllers. The paper gives none; the defaults were chosen by
+    experiment on the default circle (critically damped 50 rad/s inverse dynamics; PD + gravity
+    of the paper's error level; NN feedback loops below ~80 rad/s at the 1 kHz rate, κ large
+    enough that the weights stop drifting over 600 s runs)."""
+
     id: InverseDynamicsConfig = field(default_factory=InverseDynamicsConfig)
     pdg: PDGravityConfig = field(default_factory=PDGravityConfig)
     nn: NNConfig = field(default_factory=NNConfig)

@@ -72,18 +72,18 @@ def make_scenario(model: SymbolicModel, config: Config) -> Scenario:
         where = f"circle point {k} of {samples} at ({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}) m"
         if q is None:
             raise ScenarioError(f"{where} is unreachable with the desired orientation")
+        cond = model.jacobian_condition(q)
+        if cond > model.max_jacobian_condition:
+            raise ScenarioError(
+                f"{where} passes near a singularity: q = {np.array2string(q, precision=4)} rad, "
+                f"cond(J) = {cond:.3g} > model.max_jacobian_condition = {model.max_jacobian_condition:.3g}"
+            )
         outside = (q < d.lower) | (q > d.upper)
         if np.any(outside):
             j = int(np.argmax(outside))
             raise ScenarioError(
                 f"{where} needs {d.joint_names[j]} = {q[j]:.4f} rad, outside its limits "
                 f"[{d.lower[j]:.4f}, {d.upper[j]:.4f}]"
-            )
-        cond = model.jacobian_condition(q)
-        if cond > model.max_jacobian_condition:
-            raise ScenarioError(
-                f"{where} passes near a singularity: q = {np.array2string(q, precision=4)} rad, "
-                f"cond(J) = {cond:.3g} > model.max_jacobian_condition = {model.max_jacobian_condition:.3g}"
             )
         worst = max(worst, cond)
         path.append(q)

@@ -1,0 +1,80 @@
+"""``ospnn bench``: the compiled loop against the Python reference, measured side by side.
+
+In one process and one run: the plant alone (the zero-torque loop, per RK4 step), the compiled
+closed loop of each controller (µs per control step, real-time factor), and the pure-Python
+reference loop of each controller on the same scenario over a shorter horizon; then the ratios.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from ospnn import progress
+from ospnn.config import Config
+from sim.compiled import CONTROLLERS, build_loop, run_loop
+from sim.reference import reference_run
+from sim.scenario import make_scenario
+from symbolic.model import load_model
+
+COMPILED_SECONDS = 10.0  # simulated seconds per compiled measurement
+REFERENCE_SECONDS = 0.5  # simulated seconds per Python reference measurement
+
+
+def run_bench(config: Config, compiled_seconds: float = COMPILED_SECONDS,
+              reference_seconds: float = REFERENCE_SECONDS, repeats: int = 3) -> dict:
+    """Measure and return the figures (best of ``repeats`` for the compiled loops)."""
+    # logging every step would measure logging, so log sparsely
+    config = dataclasses.replace(config, simulation=dataclasses.replace(config.simulation, log_decimation=1000))
+    # the free arm swings through its joint limits; the plant measurement must not stop there
+    free = dataclasses.replace(config, simulation=dataclasses.replace(config.simulation, stop_at_joint_limits=False))
+    model = load_model(config=config)
+    scenario = make_scenario(model, config)
+    rate = config.simulation.control_rate
+    steps_c = compiled_seconds * rate
+    out = {"control_rate_hz": rate, "substeps": config.simulation.substeps,
+           "compiled_seconds_simulated": compiled_seconds, "reference_seconds_simulated": reference_seconds,
+           "controllers": {}}
+
+    def best(loop, seconds, cfg=config):
+        walls = []
+        for _ in range(repeats):
+            run = run_loop(loop, model, cfg, scenario.q0, scenario.dq0, seconds)
+            if run.diverged:
+                raise RuntimeError(f"benchmark run of {loop.controller} diverged: {run.detail}")
+            walls.append(run.wall_s)
+        return min(walls)
+
+    zero = build_loop(model, scenario, config, "zero")
+    with progress.step("benchmarking the plant (zero-torque loop)"):
+        wall = best(zero, compiled_seconds, free)
+    out["plant_rk4_step_us"] = wall / (steps_c * config.simulation.substeps) * 1e6
+    for c in CONTROLLERS:
+        loop = build_loop(model, scenario, config, c)
+        with progress.step(f"benchmarking {c}: compiled {compiled_seconds:g} s, Python {reference_seconds:g} s"):
+            wall_c = best(loop, compiled_seconds)
+            wall_p = reference_run(model.description, scenario, config, c, reference_seconds).wall_s
+        us_c = wall_c / steps_c * 1e6
+        us_p = wall_p / (reference_seconds * rate) * 1e6
+        out["controllers"][c] = {
+            "compiled_us_per_step": us_c,
+            "compiled_real_time_factor": compiled_seconds / wall_c,
+            "python_us_per_step": us_p,
+            "python_real_time_factor": reference_seconds / wall_p,
+            "speedup": us_p / us_c,
+        }
+    return out
+
+
+def format_bench(b: dict) -> str:
+    lines = [
+        f"control rate {b['control_rate_hz']:g} Hz, {b['substeps']} RK4 steps per period; "
+        f"compiled runs {b['compiled_seconds_simulated']:g} s simulated, Python {b['reference_seconds_simulated']:g} s",
+        f"plant alone: {b['plant_rk4_step_us']:.2f} µs per RK4 step",
+        f"{'controller':<12}{'C µs/step':>12}{'C x real time':>15}{'Py µs/step':>12}{'Py x real time':>16}{'C speedup':>11}",
+    ]
+    for c, m in b["controllers"].items():
+        lines.append(
+            f"{c:<12}{m['compiled_us_per_step']:>12.2f}{m['compiled_real_time_factor']:>15.1f}"
+            f"{m['python_us_per_step']:>12.1f}{m['python_real_time_factor']:>16.2f}{m['speedup']:>10.0f}x"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,55 @@
+"""``ospnn simulate`` and ``ospnn bench`` from the command line."""
+
+from __future__ import annotations
+
+import json
+
+from ospnn.cli import main
+
+SHORT = """
+[trajectory]
+duration = 4.0
+nn_duration = 8.0
+"""
+
+
+def test_simulate_writes_summary_logs_and_figures(tmp_path, capsys):
+    cfg = tmp_path / "short.toml"
+    cfg.write_text(SHORT)
+    out = tmp_path / "out"
+    assert main(["simulate", "--config", str(cfg), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "Table 1 analogue" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    for c in ("id", "pdg", "nn"):
+        m = summary["controllers"][c]
+        assert set(m["max_abs_error_mm"]) == {"x", "y", "z"}
+        for key in ("steady_max_abs_error_mm", "rms_error_mm", "max_orientation_error_deg", "diverged", "wall_s"):
+            assert key in m
+        assert m["diverged"] is False
+        assert (out / f"{c}.npz").is_file()
+        # the printed table carries the same numbers as summary.json
+        assert f"{m['max_abs_error_mm']['x']:8.2f}" in printed
+    assert summary["config"]["trajectory"]["duration"] == 4.0
+    assert (out / "fig1_errors.png").stat().st_size > 0 and (out / "fig2_nn_weights.png").is_file()
+
+
+def test_simulate_bad_config_exits_2(tmp_path, capsys):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("[controllers.nn]\nkappa = -1.0\n")
+    assert main(["simulate", "--config", str(cfg), "--out", str(tmp_path / "o")]) == 2
+    assert "controllers.nn.kappa" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_bench_json(capsys, monkeypatch):
+    import sim.bench as bench
+
+    monkeypatch.setattr(bench, "COMPILED_SECONDS", 1.0)
+    monkeypatch.setattr(bench, "REFERENCE_SECONDS", 0.05)
+    result = bench.run_bench(__import__("ospnn.config", fromlist=["Config"]).Config(), 1.0, 0.05, repeats=1)
+    assert result["plant_rk4_step_us"] > 0
+    for c in ("id", "pdg", "nn"):
+        m = result["controllers"][c]
+        assert m["compiled_us_per_step"] > 0 and m["python_us_per_step"] > 0
+        assert m["speedup"] == m["python_us_per_step"] / m["compiled_us_per_step"]
