@@ -15,7 +15,7 @@ import pinocchio as pin
 from codegen.controllers import NETWORKS, nn_initial_state, nn_layout
 from codegen.trajectory import circle
 from ospnn.config import Config
-from sim.compiled import STATUS, RunResult
+from sim.compiled import STATUS, RunResult, split_log
 from sim.scenario import Scenario
 from symbolic.description import FrictionParameters, RobotDescription
 
@@ -160,7 +160,7 @@ def reference_run(d: RobotDescription, scenario: Scenario, config: Config, contr
     q, dq = scenario.q0.copy(), scenario.dq0.copy()
     tau_limit = np.array(sim.torque_limit) if sim.torque_limit else None
     rows = []
-    status, detail, t_stop = 0, "", 0.0
+    status, t_stop = 0, 0.0
     start = time.perf_counter()
     for k in range(n_steps + 1):
         t = k * dt
@@ -196,8 +196,6 @@ def reference_run(d: RobotDescription, scenario: Scenario, config: Config, contr
             status, t_stop = 2, (k + 1) * dt
             break
     wall = time.perf_counter() - start
-    from sim.compiled import split_log
-
     cols = split_log(np.array(rows), d.nv)
-    return RunResult(controller=controller, status=STATUS[status], t_stop=t_stop, detail=detail,
+    return RunResult(controller=controller, status=STATUS[status], t_stop=t_stop, detail="",
                      s_final=s, wall_s=wall, meta={"reference": True}, **cols)
