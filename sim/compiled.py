@@ -61,6 +61,8 @@ class RunResult:
     s_final: np.ndarray
     wall_s: float
     meta: dict = field(default_factory=dict)
+    s_log: np.ndarray | None = None
+    """(N, ns) controller state at the logged instants, when requested (``log_state=True``)."""
 
     @property
     def diverged(self) -> bool:
@@ -105,8 +107,13 @@ def _ptr(a: np.ndarray):
     return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
 
 
-def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, duration: float, s0=None) -> RunResult:
-    """Run the compiled closed loop for ``duration`` seconds from (q0, dq0)."""
+def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, duration: float, s0=None,
+             log_state: bool = False) -> RunResult:
+    """Run the compiled closed loop for ``duration`` seconds from (q0, dq0).
+
+    ``log_state`` also records the controller state (∫e and the NN weights) at every logged
+    instant in ``RunResult.s_log``.
+    """
     sim = config.simulation
     d = model.description
     n = model.nv
@@ -116,6 +123,7 @@ def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, 
     width = 1 + 2 * n + 12 + n + ctl.N_DIAG
     log = np.zeros((max_rows, width))
     s_final = np.zeros_like(s0)
+    s_log = np.zeros((max_rows, s0.size)) if log_state else None
     lo, hi = np.ascontiguousarray(d.lower), np.ascontiguousarray(d.upper)
     tau_limit = np.ascontiguousarray(sim.torque_limit, dtype=float) if sim.torque_limit else None
     params = _Params(
@@ -129,7 +137,7 @@ def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, 
     t0 = time.perf_counter()
     loop.lib.ospnn_simulate(
         ctypes.byref(params), _ptr(q0), _ptr(dq0), _ptr(s0), _ptr(log), ctypes.c_long(max_rows),
-        _ptr(s_final), ctypes.byref(result),
+        _ptr(s_final), _ptr(s_log) if log_state else None, ctypes.byref(result),
     )
     wall = time.perf_counter() - t0
     status = STATUS[result.status]
@@ -141,17 +149,18 @@ def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, 
     return RunResult(
         controller=loop.controller, status=status, t_stop=result.t_stop, detail=detail,
         s_final=s_final, wall_s=wall, meta={"library": str(loop.built.folder), "compiled": loop.built.compiled},
-        **cols,
+        s_log=s_log[: result.rows] if log_state else None, **cols,
     )
 
 
-def simulate(model: SymbolicModel, scenario: Scenario, config: Config, controller: str, duration: float | None = None) -> RunResult:
+def simulate(model: SymbolicModel, scenario: Scenario, config: Config, controller: str, duration: float | None = None,
+             log_state: bool = False) -> RunResult:
     """Build (or reuse) the controller's loop and run it over the configured duration."""
     if duration is None:
         duration = config.trajectory.nn_duration if controller == "nn" else config.trajectory.duration
     loop = build_loop(model, scenario, config, controller)
     with progress.step(f"simulating {controller} for {duration:g} s at {config.simulation.control_rate:g} Hz"):
-        result = run_loop(loop, model, config, scenario.q0, scenario.dq0, duration)
+        result = run_loop(loop, model, config, scenario.q0, scenario.dq0, duration, log_state=log_state)
     if result.diverged:
         progress.report(f"{controller} diverged: {result.detail}")
     return result

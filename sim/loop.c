@@ -6,7 +6,8 @@
  *   ctrl(q, dq, t, s) -> (tau, s_next, diag)
  *   plant_step(q, dq, tau) -> (q_next, dq_next)
  *   observe(q, t) -> (x, xd, e)
- * Log row: t, q, dq, x, xd, e, tau, diag (1 + 2n + 3 + 3 + 6 + n + nd numbers).
+ * Log row: t, q, dq, x, xd, e, tau, diag (1 + 2n + 3 + 3 + 6 + n + nd numbers); when s_log is
+ * not NULL the controller state s at the same instants goes there (ns numbers a row).
  */
 #include <math.h>
 #include <stdlib.h>
@@ -67,7 +68,7 @@ static void ws_free(workspace *ws) {
 }
 
 int ospnn_simulate(const ospnn_params *p, const double *q0, const double *dq0, const double *s0,
-                   double *log, long max_rows, double *s_final, ospnn_result *out) {
+                   double *log, long max_rows, double *s_final, double *s_log, ospnn_result *out) {
   const int n = p->n;
   const int width = 1 + 2 * n + 12 + n + p->nd;
   double *q = malloc(sizeof(double) * n), *dq = malloc(sizeof(double) * n);
@@ -128,6 +129,7 @@ int ospnn_simulate(const ospnn_params *p, const double *q0, const double *dq0, c
       memcpy(row + 1 + 2 * n, obs, sizeof(double) * 12);
       memcpy(row + 13 + 2 * n, tau, sizeof(double) * n);
       memcpy(row + 13 + 3 * n, diag, sizeof(double) * p->nd);
+      if (s_log) memcpy(s_log + out->rows * p->ns, s, sizeof(double) * p->ns);
       out->rows++;
     }
     out->t_stop = t;

@@ -169,3 +169,13 @@ def test_circle_near_singularity_is_refused():
 def test_bad_configuration(data, match):
     with pytest.raises(Exception, match=match):
         config_from_dict(data)
+
+
+def test_state_log_matches_final_state(default_setup):
+    model, scenario, cfg = default_setup
+    loop = build_loop(model, scenario, cfg, "nn")
+    run = run_loop(loop, model, cfg, scenario.q0, scenario.dq0, 0.2, log_state=True)
+    assert run.s_log.shape == (run.t.size, loop.s0.size)
+    np.testing.assert_array_equal(run.s_log[0], loop.s0)
+    # the last row is logged at the final sample, whose state is s_final
+    np.testing.assert_array_equal(run.s_log[-1], run.s_final)
