@@ -34,15 +34,30 @@ def _cmd_native(args) -> int:
 
 def _cmd_simulate(args) -> int:
     from ospnn.config import load_config
-    from sim.metrics import table1_text
-    from sim.study import run_study
+    from sim.metrics import PAPER_TABLE1, PAPER_TABLE2, table1_text
+    from sim.study import REALTIME_ESTIMATORS, run_realtime, run_study
 
-    config = load_config(args.config)
+    overrides = {"sensing": {"estimator": args.estimator}} if args.estimator not in (None, "all") else None
+    config = load_config(args.config, overrides)
     controllers = ("id", "pdg", "nn") if args.controller == "all" else (args.controller,)
-    summary, _ = run_study(config, controllers, args.out)
-    print(table1_text(summary["controllers"]))
+    realtime = config.sensing.estimator != "ideal" or args.estimator == "all"
+    paper, title = (PAPER_TABLE2, "Table 2") if realtime else (PAPER_TABLE1, "Table 1")
+    if args.estimator == "all":
+        result = run_realtime(config, REALTIME_ESTIMATORS, controllers, args.out)
+        summaries = result["estimators"]
+    else:
+        summary, _ = run_study(config, controllers, args.out)
+        summaries = {config.sensing.estimator: summary}
+    diverged = False
+    for est, summary in summaries.items():
+        label = f"{title}, velocity estimator {est}" if realtime else title
+        print(table1_text(summary["controllers"], paper, label))
+        vel = ", ".join(f"{c} {m['velocity_rms_error']:.4f}" for c, m in summary["controllers"].items())
+        print(f"velocity RMS error (rad/s): {vel}")
+        diverged |= any(m["diverged"] for m in summary["controllers"].values())
     print(f"outputs in {args.out}")
-    return 1 if any(m["diverged"] for m in summary["controllers"].values()) else 0
+    return 1 if diverged else 0
+
 
 
 def _cmd_bench(args) -> int:
@@ -68,8 +83,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_cmd_model)
 
     p = sub.add_parser("simulate", help="the simulation study of section 4.1 (Table 1, Figs. 1-2)")
-    p.add_argument("--config", default=None, help="TOML configuration file")
+    p.add_argument("--config", default=None, help="TOML configuration file or a shipped scenario name (realtime)")
     p.add_argument("--controller", default="all", choices=("id", "pdg", "nn", "all"))
+    p.add_argument("--estimator", default=None,
+                   choices=("ideal", "diff-lpf", "kalman", "model-observer", "all"),
+                   help="velocity estimator (default: the configuration's); 'all' compares the "
+                        "three real-time estimators")
     p.add_argument("--out", default="out/simulate", help="output folder (default out/simulate)")
     p.set_defaults(run=_cmd_simulate)
 

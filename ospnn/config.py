@@ -222,6 +222,76 @@ class SimulationConfig:
             _six(where, "torque_limit", self.torque_limit)
 
 
+ESTIMATORS = ("ideal", "diff-lpf", "kalman", "model-observer")
+
+
+@dataclass(frozen=True)
+class SensingConfig:
+    """What the controller sees: the real robot of section 4.2 has joint encoders only.
+
+    Positions are quantised by the encoders (motor-side counts divided by the gear ratio),
+    optionally noisy, sampled at the control rate; the computed torque reaches the drives
+    ``delay_samples`` periods later; velocity comes from the selected estimator:
+
+    * ``ideal``: the true joint velocity (the simulation study of section 4.1);
+    * ``diff-lpf``: backward difference of positions through a Butterworth low-pass filter
+      (the paper's real-time setting), designed and discretised (Tustin) with python-control;
+    * ``kalman``: steady-state Kalman filter on a per-joint constant-acceleration model
+      (python-control's dlqe), model-free;
+    * ``model-observer``: an observer that predicts with the nominal rigid-body model
+      (aba, no friction) and the applied torque, corrected by pole-placed output injection.
+    """
+
+    estimator: str = "ideal"
+    """One of 'ideal', 'diff-lpf', 'kalman', 'model-observer'."""
+    quantise: bool = False
+    """Quantise joint positions to the encoder resolution."""
+    encoder_counts: float = 1000.0
+    """Encoder counts per motor revolution (assumption: 250-line quadrature encoders);
+    joint resolution = 2 pi / (counts |G|)."""
+    resolution: tuple[float, ...] = ()
+    """Explicit joint resolutions (rad), one per joint, overriding encoder_counts; empty: derived."""
+    delay_samples: int = 0
+    """Computation delay: the torque computed at sample k is applied from sample k + this."""
+    noise_std: float = 0.0
+    """Standard deviation of white position-measurement noise before quantisation (rad)."""
+    noise_seed: int = 1
+    """Seed of the measurement noise."""
+    lpf_order: int = 2
+    """Order of the Butterworth low-pass filter of the diff-lpf estimator."""
+    lpf_cutoff_hz: float = 20.0
+    """Cut-off frequency of that filter (Hz); must be below the Nyquist frequency."""
+    kalman_jerk_std: float = 200.0
+    """Process noise of the Kalman filter: standard deviation of the jerk (rad/s^3)."""
+    observer_bandwidth_hz: float = 50.0
+    """Model-based observer: both error poles at z = exp(-2 pi f T)."""
+    observer_poles: tuple[float, ...] = ()
+    """Explicit z-plane error poles (2 values) of the model-based observer, overriding the bandwidth."""
+
+    def check(self, where: str) -> None:
+        if self.estimator not in ESTIMATORS:
+            raise ConfigError(f"'{where}.estimator' must be one of {', '.join(ESTIMATORS)}, got {self.estimator!r}")
+        _positive(where, "encoder_counts", self.encoder_counts)
+        if self.resolution:
+            _six(where, "resolution", self.resolution)
+        _positive(where, "delay_samples", self.delay_samples, allow_zero=True)
+        _positive(where, "noise_std", self.noise_std, allow_zero=True)
+        _positive(where, "lpf_order", self.lpf_order, minimum=1)
+        if self.lpf_order > 8:
+            raise ConfigError(f"'{where}.lpf_order' must be at most 8, got {self.lpf_order}")
+        _positive(where, "lpf_cutoff_hz", self.lpf_cutoff_hz)
+        _positive(where, "kalman_jerk_std", self.kalman_jerk_std)
+        _positive(where, "observer_bandwidth_hz", self.observer_bandwidth_hz)
+        if self.observer_poles:
+            if len(self.observer_poles) != 2:
+                raise ConfigError(f"'{where}.observer_poles' needs 2 values, got {self.observer_poles!r}")
+            if any(abs(z) >= 1 for z in self.observer_poles):
+                raise ConfigError(
+                    f"'{where}.observer_poles' = {self.observer_poles!r}: unstable observer gains "
+                    "(every error pole must lie inside the unit circle, |z| < 1)"
+                )
+
+
 @dataclass(frozen=True)
 class Config:
     """All of ospnn's settings. See the section classes for each field's meaning."""
@@ -231,6 +301,7 @@ class Config:
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     controllers: ControllersConfig = field(default_factory=ControllersConfig)
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    sensing: SensingConfig = field(default_factory=SensingConfig)
 
     def to_dict(self) -> dict:
         """Plain nested dictionary (TOML/JSON-ready) of every resolved value."""
@@ -245,11 +316,22 @@ class Config:
 # ----------------------------------------------------------------------------- loading
 
 
+SCENARIOS_DIR = Path(__file__).parent / "scenarios"
+
+
+def scenario_names() -> list[str]:
+    """Names of the shipped configurations (``ospnn/scenarios/<name>.toml``)."""
+    return sorted(p.stem for p in SCENARIOS_DIR.glob("*.toml"))
+
+
 def load_config(path: str | Path | None = None, overrides: dict | None = None) -> Config:
-    """Load a TOML file (``None``: the defaults), apply ``overrides``, validate, return."""
+    """Load a TOML file or a shipped scenario name such as ``realtime`` (``None``: the
+    defaults), apply ``overrides``, validate, return."""
     data: dict = {}
     source = "defaults"
     if path is not None:
+        if isinstance(path, str) and path in scenario_names():
+            path = SCENARIOS_DIR / f"{path}.toml"
         path = Path(path)
         source = str(path)
         try:
@@ -266,7 +348,19 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
 
 def config_from_dict(data: dict, source: str = "dict") -> Config:
     """Build and validate a :class:`Config` from a nested dictionary."""
-    return _build(Config, data, "", source)
+    config = _build(Config, data, "", source)
+    nyquist = config.simulation.control_rate / 2
+    if config.sensing.lpf_cutoff_hz >= nyquist:
+        raise ConfigError(
+            f"{source}: 'sensing.lpf_cutoff_hz' = {config.sensing.lpf_cutoff_hz:g} Hz is not below "
+            f"the Nyquist frequency {nyquist:g} Hz of simulation.control_rate"
+        )
+    if config.sensing.observer_bandwidth_hz >= nyquist:
+        raise ConfigError(
+            f"{source}: 'sensing.observer_bandwidth_hz' = {config.sensing.observer_bandwidth_hz:g} Hz "
+            f"is not below the Nyquist frequency {nyquist:g} Hz"
+        )
+    return config
 
 
 def _merge(base: dict, extra: dict) -> dict:

@@ -1,15 +1,22 @@
 /* The closed loop, entirely in C: controller sampled at a fixed rate with zero-order hold,
- * plant integrated by `substeps` RK4 steps per period, NN weights (controller state) advanced
- * at the control rate, logging every `decimation` periods, divergence detection.
+ * plant integrated by `substeps` RK4 steps per period, controller state (integral, NN weights)
+ * advanced at the control rate, logging every `decimation` periods, divergence detection.
+ *
+ * Sensing (section 4.2): each sample the true joint positions get optional white noise, are
+ * quantised to the encoder resolution, and go with the applied torque to the velocity
+ * estimator; the controller sees only the estimator's output. The torque it computes is
+ * applied `delay` periods later (computation delay), then saturated.
  *
  * It drives the CasADi-generated Functions of ospnn_generated.c:
+ *   est(q_meas, dq_true, tau, s_est) -> (q_hat, dq_hat, s_est_next)
  *   ctrl(q, dq, t, s) -> (tau, s_next, diag)
  *   plant_step(q, dq, tau) -> (q_next, dq_next)
  *   observe(q, t) -> (x, xd, e)
- * Log row: t, q, dq, x, xd, e, tau, diag (1 + 2n + 3 + 3 + 6 + n + nd numbers); when s_log is
- * not NULL the controller state s at the same instants goes there (ns numbers a row).
+ * Log row: t, q, dq, dq_hat, x, xd, e, tau (applied), diag (1 + 3n + 12 + n + nd numbers);
+ * when s_log is not NULL the controller state at the same instants goes there.
  */
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -21,15 +28,20 @@ typedef struct {
   long n_steps;
   int substeps;
   int decimation;
-  int n;  /* joints */
-  int ns; /* controller state size */
-  int nd; /* diagnostics size */
+  int n;   /* joints */
+  int ns;  /* controller state size */
+  int nse; /* estimator state size */
+  int nd;  /* diagnostics size */
   double dt;
   const double *q_lo, *q_hi;
   double limit_margin;
   int check_limits;
   const double *tau_limit; /* NULL: no saturation */
   double blowup_torque;
+  const double *resolution; /* NULL: no quantisation */
+  double noise_std;
+  uint64_t noise_seed;
+  int delay; /* computation delay in samples */
 } ospnn_params;
 
 typedef struct {
@@ -67,18 +79,47 @@ static void ws_free(workspace *ws) {
   free(ws->w);
 }
 
+/* Round to the nearest multiple of the resolution (halves away from zero). */
+void ospnn_quantise(const double *q, const double *res, int n, double *out) {
+  for (int i = 0; i < n; ++i) out[i] = res[i] > 0 ? res[i] * round(q[i] / res[i]) : q[i];
+}
+
+/* splitmix64 and Box-Muller: reproducible Gaussian noise from a seed. */
+static uint64_t splitmix64(uint64_t *state) {
+  uint64_t z = (*state += 0x9E3779B97F4A7C15ULL);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  return z ^ (z >> 31);
+}
+
+static double uniform01(uint64_t *state) { return ((splitmix64(state) >> 11) + 0.5) * (1.0 / 9007199254740992.0); }
+
+void ospnn_gaussian(uint64_t seed, long count, double *out) {
+  uint64_t state = seed;
+  for (long i = 0; i < count; ++i) {
+    double u1 = uniform01(&state), u2 = uniform01(&state);
+    out[i] = sqrt(-2.0 * log(u1)) * cos(6.283185307179586 * u2);
+  }
+}
+
 int ospnn_simulate(const ospnn_params *p, const double *q0, const double *dq0, const double *s0,
-                   double *log, long max_rows, double *s_final, double *s_log, ospnn_result *out) {
-  const int n = p->n;
-  const int width = 1 + 2 * n + 12 + n + p->nd;
+                   const double *se0, double *log_rows, long max_rows, double *s_final, double *s_log,
+                   ospnn_result *out) {
+  const int n = p->n, width = 1 + 3 * n + 12 + n + p->nd, nbuf = p->delay + 1;
+  uint64_t rng = p->noise_seed;
   double *q = malloc(sizeof(double) * n), *dq = malloc(sizeof(double) * n);
   double *q2 = malloc(sizeof(double) * n), *dq2 = malloc(sizeof(double) * n);
-  double *tau = malloc(sizeof(double) * n), *diag = malloc(sizeof(double) * (p->nd + 1));
+  double *qm = malloc(sizeof(double) * n), *qh = malloc(sizeof(double) * n);
+  double *dqh = malloc(sizeof(double) * n), *tau = malloc(sizeof(double) * n);
+  double *tau_cmd = malloc(sizeof(double) * n), *diag = malloc(sizeof(double) * (p->nd + 1));
+  double *line = calloc((size_t)n * nbuf, sizeof(double)); /* delay line of commanded torques */
   double *s = malloc(sizeof(double) * p->ns), *s2 = malloc(sizeof(double) * p->ns);
+  double *se = malloc(sizeof(double) * (p->nse + 1)), *se2 = malloc(sizeof(double) * (p->nse + 1));
   double obs[12];
-  workspace wc, wp, wo;
-  int ok = q && dq && q2 && dq2 && tau && diag && s && s2;
-  ok = ok && ws_init(&wc, ctrl_work) && ws_init(&wp, plant_step_work) && ws_init(&wo, observe_work);
+  workspace wc, wp, wo, we;
+  int ok = q && dq && q2 && dq2 && qm && qh && dqh && tau && tau_cmd && diag && line && s && s2 && se && se2;
+  ok = ok && ws_init(&wc, ctrl_work) && ws_init(&wp, plant_step_work) && ws_init(&wo, observe_work) &&
+       ws_init(&we, est_work);
   out->status = OSPNN_OK;
   out->joint = -1;
   out->value = 0;
@@ -92,31 +133,56 @@ int ospnn_simulate(const ospnn_params *p, const double *q0, const double *dq0, c
   memcpy(q, q0, sizeof(double) * n);
   memcpy(dq, dq0, sizeof(double) * n);
   memcpy(s, s0, sizeof(double) * p->ns);
+  memcpy(se, se0, sizeof(double) * p->nse);
+  memset(tau, 0, sizeof(double) * n);
 
   for (long k = 0; k <= p->n_steps; ++k) {
     double t = k * p->dt;
-    /* controller: sample the state, command tau, advance its own state */
-    wc.arg[0] = q;
-    wc.arg[1] = dq;
+    /* sensing: noise, quantisation, velocity estimation from what the encoders give */
+    for (int i = 0; i < n; ++i) {
+      qm[i] = q[i];
+      if (p->noise_std > 0) {
+        double u1 = uniform01(&rng), u2 = uniform01(&rng);
+        qm[i] += p->noise_std * sqrt(-2.0 * log(u1)) * cos(6.283185307179586 * u2);
+      }
+    }
+    if (p->resolution) ospnn_quantise(qm, p->resolution, n, qm);
+    we.arg[0] = qm;
+    we.arg[1] = dq;
+    we.arg[2] = tau; /* applied over the period that just ended */
+    we.arg[3] = se;
+    we.res[0] = qh;
+    we.res[1] = dqh;
+    we.res[2] = se2;
+    est(we.arg, we.res, we.iw, we.w, 0);
+    /* controller */
+    wc.arg[0] = qh;
+    wc.arg[1] = dqh;
     wc.arg[2] = &t;
     wc.arg[3] = s;
-    wc.res[0] = tau;
+    wc.res[0] = tau_cmd;
     wc.res[1] = s2;
     wc.res[2] = diag;
     ctrl(wc.arg, wc.res, wc.iw, wc.w, 0);
-    for (int i = 0; i < n; ++i) {
-      if (!isfinite(tau[i])) {
-        out->status = OSPNN_NONFINITE, out->joint = i, out->value = tau[i];
-      } else if (fabs(tau[i]) > p->blowup_torque) {
-        out->status = OSPNN_TORQUE, out->joint = i, out->value = tau[i];
+    for (int i = 0; i < n && out->status == OSPNN_OK; ++i) {
+      if (!isfinite(tau_cmd[i])) {
+        out->status = OSPNN_NONFINITE, out->joint = i, out->value = tau_cmd[i];
+      } else if (fabs(tau_cmd[i]) > p->blowup_torque) {
+        out->status = OSPNN_TORQUE, out->joint = i, out->value = tau_cmd[i];
       }
-      if (p->tau_limit) {
+    }
+    /* computation delay: the line starts filled with the first command */
+    if (k == 0)
+      for (int b = 0; b < nbuf; ++b) memcpy(line + (size_t)b * n, tau_cmd, sizeof(double) * n);
+    memcpy(line + (size_t)(k % nbuf) * n, tau_cmd, sizeof(double) * n);
+    memcpy(tau, line + (size_t)((k + 1) % nbuf) * n, sizeof(double) * n);
+    if (p->tau_limit)
+      for (int i = 0; i < n; ++i) {
         double lim = p->tau_limit[i];
         tau[i] = tau[i] > lim ? lim : (tau[i] < -lim ? -lim : tau[i]);
       }
-    }
     if (k % p->decimation == 0 && out->rows < max_rows) {
-      double *row = log + out->rows * width;
+      double *row = log_rows + out->rows * width;
       wo.arg[0] = q;
       wo.arg[1] = &t;
       wo.res[0] = obs;
@@ -126,15 +192,17 @@ int ospnn_simulate(const ospnn_params *p, const double *q0, const double *dq0, c
       row[0] = t;
       memcpy(row + 1, q, sizeof(double) * n);
       memcpy(row + 1 + n, dq, sizeof(double) * n);
-      memcpy(row + 1 + 2 * n, obs, sizeof(double) * 12);
-      memcpy(row + 13 + 2 * n, tau, sizeof(double) * n);
-      memcpy(row + 13 + 3 * n, diag, sizeof(double) * p->nd);
+      memcpy(row + 1 + 2 * n, dqh, sizeof(double) * n);
+      memcpy(row + 1 + 3 * n, obs, sizeof(double) * 12);
+      memcpy(row + 13 + 3 * n, tau, sizeof(double) * n);
+      memcpy(row + 13 + 4 * n, diag, sizeof(double) * p->nd);
       if (s_log) memcpy(s_log + out->rows * p->ns, s, sizeof(double) * p->ns);
       out->rows++;
     }
     out->t_stop = t;
     if (out->status != OSPNN_OK || k == p->n_steps) break;
     { double *tmp = s; s = s2; s2 = tmp; }
+    { double *tmp = se; se = se2; se2 = tmp; }
     /* plant: zero-order hold over one control period */
     for (int j = 0; j < p->substeps; ++j) {
       wp.arg[0] = q;
@@ -164,6 +232,8 @@ int ospnn_simulate(const ospnn_params *p, const double *q0, const double *dq0, c
   ws_free(&wc);
   ws_free(&wp);
   ws_free(&wo);
-  free(q), free(dq), free(q2), free(dq2), free(tau), free(diag), free(s), free(s2);
+  ws_free(&we);
+  free(q), free(dq), free(q2), free(dq2), free(qm), free(qh), free(dqh), free(tau), free(tau_cmd);
+  free(diag), free(line), free(s), free(s2), free(se), free(se2);
   return out->status;
 }

@@ -37,6 +37,7 @@ def run_metrics(run: RunResult, period: float) -> dict:
         "rms_error_mm": _per_axis(np.sqrt(np.mean(e_mm**2, axis=0))),
         "max_orientation_error_deg": float(np.degrees(np.max(np.linalg.norm(run.e[:, 3:], axis=1)))),
         "max_abs_torque_Nm": np.max(np.abs(run.tau), axis=0).tolist(),
+        "velocity_rms_error": float(np.sqrt(np.mean((run.dq_hat - run.dq) ** 2))),
         "diverged": run.diverged,
         "status": run.status,
         "detail": run.detail,

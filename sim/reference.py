@@ -152,6 +152,9 @@ def _controller(name: str, robot: _Robot, scenario: Scenario, config: Config):
 def reference_run(d: RobotDescription, scenario: Scenario, config: Config, controller: str, duration: float) -> RunResult:
     """The closed loop in Python; same sampling, hold, RK4, logging and divergence rules."""
     sim = config.simulation
+    sensing = config.sensing
+    if sensing.estimator != "ideal" or sensing.quantise or sensing.noise_std or sensing.delay_samples:
+        raise ValueError("the Python reference loop models ideal sensing only (sensing.estimator = 'ideal')")
     robot = _Robot(d)
     ctrl, s = _controller(controller, robot, scenario, config)
     dt = 1.0 / sim.control_rate
@@ -175,7 +178,7 @@ def reference_run(d: RobotDescription, scenario: Scenario, config: Config, contr
             p_d, _, _ = circle(t, scenario.circle)
             p, R, _ = robot.pose_J(q)
             e = np.concatenate([p_d - p, pin.log3(scenario.circle.R_des @ R.T)])
-            rows.append(np.concatenate([[t], q, dq, p, p_d, e, tau, diag]))
+            rows.append(np.concatenate([[t], q, dq, dq, p, p_d, e, tau, diag]))
         t_stop = t
         if status or k == n_steps:
             break

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -13,9 +14,11 @@ from ospnn.cache import write_atomic
 from ospnn.config import Config
 from sim import figures
 from sim.compiled import CONTROLLERS, RunResult, simulate
-from sim.metrics import PAPER_TABLE1, run_metrics
+from sim.metrics import PAPER_TABLE1, PAPER_TABLE2, run_metrics
 from sim.scenario import make_scenario
 from symbolic.model import load_model
+
+REALTIME_ESTIMATORS = ("diff-lpf", "kalman", "model-observer")
 
 
 def run_study(config: Config, controllers=CONTROLLERS, out_dir: Path | None = None) -> tuple[dict, dict[str, RunResult]]:
@@ -30,6 +33,7 @@ def run_study(config: Config, controllers=CONTROLLERS, out_dir: Path | None = No
     scenario = make_scenario(model, config)
     runs = {c: simulate(model, scenario, config, c) for c in controllers}
     summary = {
+        "estimator": config.sensing.estimator,
         "controllers": {c: run_metrics(r, config.trajectory.period) for c, r in runs.items()},
         "scenario": {
             "centre_m": scenario.circle.centre.tolist(),
@@ -40,6 +44,7 @@ def run_study(config: Config, controllers=CONTROLLERS, out_dir: Path | None = No
             "max_jacobian_condition_on_circle": scenario.max_condition,
         },
         "paper_table1_mm": PAPER_TABLE1,
+        "paper_table2_mm": PAPER_TABLE2,
         "config_digest": config.digest(),
         "config": config.to_dict(),
         "wall_s_total": time.perf_counter() - t_start,
@@ -47,6 +52,25 @@ def run_study(config: Config, controllers=CONTROLLERS, out_dir: Path | None = No
     if out_dir is not None:
         write_outputs(Path(out_dir), summary, runs)
     return summary, runs
+
+
+def run_realtime(config: Config, estimators=REALTIME_ESTIMATORS, controllers=CONTROLLERS,
+                 out_dir: Path | None = None) -> dict:
+    """The section 4.2 comparison: every controller under every velocity estimator.
+
+    Returns ``{"estimators": {name: summary of run_study}, "paper_table2_mm": ...}``; with
+    ``out_dir``, each estimator's outputs go to ``out_dir/<estimator>/`` and the whole
+    comparison to ``out_dir/realtime.json``.
+    """
+    result = {"estimators": {}, "paper_table2_mm": PAPER_TABLE2, "config_digest": config.digest()}
+    for est in estimators:
+        cfg = dataclasses.replace(config, sensing=dataclasses.replace(config.sensing, estimator=est))
+        progress.report(f"real-time emulation with the {est} velocity estimator")
+        summary, _ = run_study(cfg, controllers, None if out_dir is None else Path(out_dir) / est)
+        result["estimators"][est] = summary
+    if out_dir is not None:
+        write_atomic(Path(out_dir) / "realtime.json", json.dumps(result, indent=2))
+    return result
 
 
 def write_outputs(out_dir: Path, summary: dict, runs: dict[str, RunResult]) -> None:

@@ -1,0 +1,179 @@
+"""Velocity estimators for the encoder-only robot of section 4.2, as CasADi Functions.
+
+Every estimator has the signature the compiled loop drives::
+
+    est(q_meas, dq_true, tau, s) -> (q_hat, dq_hat, s_next)
+
+q_meas: quantised (and possibly noisy) joint positions sampled now (rad); dq_true: the true
+joint velocity, used only by ``ideal``; tau: the torque applied over the period that just
+ended (N m); s: the estimator's state. Designs use python-control: the Butterworth filter is
+discretised with ``c2d`` (Tustin), the Kalman gain comes from ``dlqe``, the model-based
+observer's gain from ``place``. Each design also returns its error-dynamics poles so that the
+configuration can be refused when they are not inside the unit circle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import control
+import numpy as np
+
+from ospnn.config import ConfigError, SensingConfig
+from symbolic.model import SymbolicModel
+
+
+@dataclass(frozen=True)
+class EstimatorFunction:
+    name: str
+    function: ca.Function
+    s0: np.ndarray
+    poles: np.ndarray
+    """Discrete poles of the estimator (filter or error dynamics), per joint design."""
+
+
+def _signature(n, ns):
+    return ca.SX.sym("q_meas", n), ca.SX.sym("dq_true", n), ca.SX.sym("tau", n), ca.SX.sym("s", ns)
+
+
+def _function(q_meas, dq_true, tau, s, q_hat, dq_hat, s_next) -> ca.Function:
+    return ca.Function("est", [q_meas, dq_true, tau, s], [q_hat, dq_hat, s_next],
+                       ["q_meas", "dq_true", "tau", "s"], ["q_hat", "dq_hat", "s_next"])
+
+
+def butterworth_lowpass(order: int, cutoff_hz: float, period: float) -> control.StateSpace:
+    """Discrete Butterworth low-pass (unit DC gain), Tustin-discretised, state-space form."""
+    wc = 2 * np.pi * cutoff_hz
+    k = np.arange(1, order + 1)
+    poles = wc * np.exp(1j * np.pi * (2 * k + order - 1) / (2 * order))
+    den = np.real(np.poly(poles))
+    continuous = control.tf([wc**order], den)
+    return control.ss(control.c2d(continuous, period, method="tustin"))
+
+
+def quantisation_resolution(model: SymbolicModel, cfg: SensingConfig) -> np.ndarray:
+    """Joint position resolution (rad), shape (n,); zeros when quantisation is off."""
+    if not cfg.quantise:
+        return np.zeros(model.nv)
+    if cfg.resolution:
+        return np.asarray(cfg.resolution, dtype=float)
+    return 2 * np.pi / (cfg.encoder_counts * np.abs(model.description.gear_ratio))
+
+
+def ideal(model: SymbolicModel) -> EstimatorFunction:
+    n = model.nv
+    q_meas, dq_true, tau, s = _signature(n, 1)
+    return EstimatorFunction("ideal", _function(q_meas, dq_true, tau, s, q_meas, dq_true, s), np.zeros(1), np.zeros(0))
+
+
+def diff_lpf(model: SymbolicModel, cfg: SensingConfig, period: float, q0) -> EstimatorFunction:
+    """Backward difference (q_k − q_{k−1}) / T through the Butterworth filter, per joint.
+
+    State: [q_{k−1} (n), filter states (n x order)]; starts at rest at q0.
+    """
+    n = model.nv
+    sys = butterworth_lowpass(cfg.lpf_order, cfg.lpf_cutoff_hz, period)
+    A, B, C, D = (np.asarray(m) for m in (sys.A, sys.B, sys.C, sys.D))
+    m = A.shape[0]
+    q_meas, dq_true, tau, s = _signature(n, n + n * m)
+    q_prev = s[:n]
+    x = ca.reshape(s[n:], m, n)  # column j: filter state of joint j
+    u = (q_meas - q_prev) / period
+    x_next = ca.DM(A) @ x + ca.DM(B) @ u.T
+    y = (ca.DM(C) @ x + ca.DM(D) @ u.T).T
+    s0 = np.concatenate([np.asarray(q0, dtype=float), np.zeros(n * m)])
+    f = _function(q_meas, dq_true, tau, s, q_meas, y, ca.vertcat(q_meas, ca.vec(x_next)))
+    return EstimatorFunction("diff-lpf", f, s0, np.linalg.eigvals(A))
+
+
+def kalman_gain(period: float, jerk_std: float, meas_var: float):
+    """Current-estimate gain M (3,) and predictor error poles of the constant-acceleration model."""
+    T = period
+    A = np.array([[1, T, T**2 / 2], [0, 1, T], [0, 0, 1]])
+    G = np.array([[T**3 / 6], [T**2 / 2], [T]])
+    C = np.array([[1.0, 0.0, 0.0]])
+    _, P, poles = control.dlqe(A, G, C, np.array([[jerk_std**2]]), np.array([[meas_var]]))
+    P = np.asarray(P)
+    M = (P @ C.T / (C @ P @ C.T + meas_var)).ravel()
+    return A, M, np.asarray(poles)
+
+
+def kalman(model: SymbolicModel, cfg: SensingConfig, period: float, q0, resolution) -> EstimatorFunction:
+    """Steady-state Kalman filter per joint on x = (q, q̇, q̈) with white jerk, model-free.
+
+    Measurement variance: quantisation res²/12 plus noise_std²; the gain is recomputed per
+    joint because the resolutions differ. State: x̂_{k−1|k−1} for every joint (3n).
+    """
+    n = model.nv
+    q_meas, dq_true, tau, s = _signature(n, 3 * n)
+    est_q, est_v, s_next, poles = [], [], [], []
+    for j in range(n):
+        var = max(resolution[j] ** 2 / 12 + cfg.noise_std**2, 1e-14)
+        A, M, pj = kalman_gain(period, cfg.kalman_jerk_std, var)
+        poles.append(pj)
+        x_prior = ca.DM(A) @ s[3 * j:3 * j + 3]
+        x_post = x_prior + ca.DM(M) * (q_meas[j] - x_prior[0])
+        est_q.append(x_post[0])
+        est_v.append(x_post[1])
+        s_next.append(x_post)
+    s0 = np.zeros(3 * n)
+    s0[0::3] = q0
+    f = _function(q_meas, dq_true, tau, s, ca.vertcat(*est_q), ca.vertcat(*est_v), ca.vertcat(*s_next))
+    return EstimatorFunction("kalman", f, s0, np.concatenate(poles))
+
+
+def observer_gain(period: float, poles) -> np.ndarray:
+    """Gain L (2,) placing the error poles of the current-estimate observer of a double integrator."""
+    A = np.array([[1.0, period], [0.0, 1.0]])
+    C = np.array([[1.0, 0.0]])
+    L = control.place(A.T, (C @ A).T, list(poles)).T.ravel()
+    return L
+
+
+def model_observer(model: SymbolicModel, cfg: SensingConfig, period: float, q0) -> EstimatorFunction:
+    """Observer using the applied torque through the nominal rigid-body model (aba, no friction).
+
+    Prediction: q̈ = aba(q̂, q̇̂, τ), q⁻ = q̂ + T q̇̂ + T²/2 q̈, q̇⁻ = q̇̂ + T q̈; correction with
+    the innovation q_meas − q⁻ and a gain placing the error poles of the per-joint double
+    integrator. The nominal model is used rather than the NN's learned one: it is known
+    exactly here, it is in joint space where the encoders are, and it keeps the observer
+    independent of the controller under test (for the NN controller that is model knowledge
+    the controller itself does without, so the model-free Kalman filter is the fair fix).
+    """
+    n = model.nv
+    if cfg.observer_poles:
+        poles = np.asarray(cfg.observer_poles, dtype=float)
+    else:
+        z = np.exp(-2 * np.pi * cfg.observer_bandwidth_hz * period)
+        poles = np.array([z, z * 0.999])  # distinct poles for place()
+    L = observer_gain(period, poles)
+    A = np.array([[1.0, period], [0.0, 1.0]])
+    C = np.array([[1.0, 0.0]])
+    err_poles = np.linalg.eigvals(A - np.outer(L, C @ A))
+    if np.any(np.abs(err_poles) >= 1):
+        raise ConfigError(f"sensing.observer_poles give unstable error dynamics: poles {err_poles}")
+    q_meas, dq_true, tau, s = _signature(n, 2 * n)
+    q_hat, dq_hat = s[:n], s[n:]
+    ddq = model.functions["aba"](q_hat, dq_hat, tau)
+    q_pred = q_hat + period * dq_hat + period**2 / 2 * ddq
+    dq_pred = dq_hat + period * ddq
+    innovation = q_meas - q_pred
+    q_new = q_pred + L[0] * innovation
+    dq_new = dq_pred + L[1] * innovation
+    s0 = np.concatenate([np.asarray(q0, dtype=float), np.zeros(n)])
+    f = _function(q_meas, dq_true, tau, s, q_new, dq_new, ca.vertcat(q_new, dq_new))
+    return EstimatorFunction("model-observer", f, s0, np.tile(err_poles, n))
+
+
+def estimator_function(model: SymbolicModel, cfg: SensingConfig, period: float, q0) -> EstimatorFunction:
+    """The configured estimator, designed for the control period (s), starting at rest at q0."""
+    if cfg.estimator == "ideal":
+        return ideal(model)
+    if cfg.estimator == "diff-lpf":
+        return diff_lpf(model, cfg, period, q0)
+    if cfg.estimator == "kalman":
+        return kalman(model, cfg, period, q0, quantisation_resolution(model, cfg))
+    if cfg.estimator == "model-observer":
+        return model_observer(model, cfg, period, q0)
+    raise ConfigError(f"unknown estimator {cfg.estimator!r}")
