@@ -17,7 +17,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
-import control
 import numpy as np
 
 from ospnn.config import ConfigError, SensingConfig
@@ -42,8 +41,10 @@ def _function(q_meas, dq_true, tau, s, q_hat, dq_hat, s_next) -> ca.Function:
                        ["q_meas", "dq_true", "tau", "s"], ["q_hat", "dq_hat", "s_next"])
 
 
-def butterworth_lowpass(order: int, cutoff_hz: float, period: float) -> control.StateSpace:
+def butterworth_lowpass(order: int, cutoff_hz: float, period: float):
     """Discrete Butterworth low-pass (unit DC gain), Tustin-discretised, state-space form."""
+    import control  # imported where needed: python-control takes a second to import
+
     wc = 2 * np.pi * cutoff_hz
     k = np.arange(1, order + 1)
     poles = wc * np.exp(1j * np.pi * (2 * k + order - 1) / (2 * order))
@@ -89,6 +90,8 @@ def diff_lpf(model: SymbolicModel, cfg: SensingConfig, period: float, q0) -> Est
 
 def kalman_gain(period: float, jerk_std: float, meas_var: float):
     """Current-estimate gain M (3,) and predictor error poles of the constant-acceleration model."""
+    import control
+
     T = period
     A = np.array([[1, T, T**2 / 2], [0, 1, T], [0, 0, 1]])
     G = np.array([[T**3 / 6], [T**2 / 2], [T]])
@@ -125,6 +128,8 @@ def kalman(model: SymbolicModel, cfg: SensingConfig, period: float, q0, resoluti
 
 def observer_gain(period: float, poles) -> np.ndarray:
     """Gain L (2,) placing the error poles of the current-estimate observer of a double integrator."""
+    import control
+
     A = np.array([[1.0, period], [0.0, 1.0]])
     C = np.array([[1.0, 0.0]])
     L = control.place(A.T, (C @ A).T, list(poles)).T.ravel()
