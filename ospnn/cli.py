@@ -24,6 +24,12 @@ def _cmd_model(args) -> int:
     return 0
 
 
+def _cmd_verify(args) -> int:
+    from analysis.verify import main_verify
+
+    return main_verify(args)
+
+
 def _cmd_native(args) -> int:
     from symbolic import native
 
@@ -96,6 +102,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="TOML configuration file")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(run=_cmd_bench)
+
+    p = sub.add_parser("verify", help="properties P1-P4, Lyapunov bounds (56-57), linear analyses")
+    p.add_argument("--config", default=None, help="TOML configuration file or a shipped scenario name")
+    p.add_argument("--region", default="default", choices=("default", "box"),
+                   help="the tube the default trajectory sweeps, or a joint box away from singularities")
+    p.add_argument("--json", default=None, help="write the results as JSON to this file")
+    p.add_argument("--out", default="out/verify", help="folder for the plots (default out/verify)")
+    p.add_argument("--samples", type=int, default=None, help="samples of the region (default 2000)")
+    p.add_argument("--seed", type=int, default=None, help="sampling seed (default 0)")
+    p.set_defaults(run=_cmd_verify)
 
     p = sub.add_parser("native", help="build the native component now (otherwise built on first use)")
     p.set_defaults(run=_cmd_native)

@@ -1,0 +1,194 @@
+"""Linear analyses with python-control: the filtered-error loop and the sampled ID loop.
+
+Filtered error (15), per axis: r = ė + Λe + Λi∫e, so e(s)/r(s) = s / (s² + Λs + Λi): a
+band-pass with centre √Λi, peak gain 1/Λ and −3 dB bandwidth exactly Λ (rad/s).
+
+Inverse-dynamics loop, per axis: with the exact model the operational axis is a unit double
+integrator ẍ = u, u = ẍd + Kv ė + Kp e, so the continuous loop is ë + Kv ė + Kp e = 0. The
+discrete controller samples position and velocity every T = 1/rate, holds u (ZOH) and applies
+it ``delay_steps`` samples later (default 1: the one-step computation delay of the real-time
+scenario; the simulation of section 4.1 applies the torque without delay). The velocity is
+either the true one or, as on the real robot, the backward difference of the sampled position
+through the Butterworth low-pass of the ``diff-lpf`` estimator. The loop is broken at the
+plant input: L = z^-d [Kp Pₓ(z) + Kv V(z)] with Pₓ, Pᵥ the ZOH discretisations of 1/s² and
+1/s and V = Pᵥ, or F(z)(1 − z⁻¹)/T · Pₓ with the filter. The Kv limit is the largest Kv with every closed-loop pole inside the unit circle,
+for the critically damped family Kp = (Kv/2)² (bisection).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import control
+import numpy as np
+
+from codegen.estimators import butterworth_lowpass
+
+
+def filtered_error_loop(lam: float, lam_i: float) -> dict:
+    """Poles, band-pass figures and the step response of e/r = s / (s² + Λs + Λi).
+
+    Returns
+    -------
+    dict
+        ``poles`` (rad/s, as [re, im] pairs), ``centre_rad_s``, ``peak_gain``,
+        ``band_rad_s`` (lower, upper −3 dB frequencies), ``bandwidth_rad_s`` (their difference),
+        ``step_peak`` and ``step_peak_time_s`` (response of e to a unit step of r),
+        ``step_settling_time_s`` (2 % of the peak), ``step_final``.
+    """
+    G = control.tf([1.0, 0.0], [1.0, lam, lam_i])
+    poles = G.poles()
+    w = np.logspace(np.log10(math.sqrt(lam_i)) - 4, np.log10(math.sqrt(lam_i)) + 4, 20001)
+    mag = np.abs(G(1j * w))
+    k = int(np.argmax(mag))
+    half = mag >= mag[k] / math.sqrt(2)
+    lo, hi = w[np.argmax(half)], w[len(w) - 1 - np.argmax(half[::-1])]
+    t_end = 10 * 2 / lam
+    resp = control.step_response(G, T=np.linspace(0, t_end, 4001))
+    y = np.squeeze(resp.outputs)
+    tt = resp.time
+    kp = int(np.argmax(np.abs(y)))
+    outside = np.nonzero(np.abs(y) > 0.02 * abs(y[kp]))[0]
+    return {
+        "lam": float(lam), "lam_i": float(lam_i),
+        "poles": [[float(p.real), float(p.imag)] for p in poles],
+        "centre_rad_s": float(w[k]), "peak_gain": float(mag[k]),
+        "band_rad_s": [float(lo), float(hi)], "bandwidth_rad_s": float(hi - lo),
+        "step_peak": float(y[kp]), "step_peak_time_s": float(tt[kp]),
+        "step_settling_time_s": float(tt[outside[-1]]) if len(outside) else 0.0,
+        "step_final": float(y[-1]),
+    }
+
+
+def open_loop(kp: float, kv: float, rate: float | None = None, delay_steps: int = 1,
+              filter_hz: float | None = None, filter_order: int = 2) -> control.StateSpace:
+    """Loop transfer function at the plant input, as a state-space system (see the module docstring).
+
+    ``rate`` None gives the continuous loop (Kv s + Kp)/s² (no delay), the velocity optionally
+    through a continuous Butterworth low-pass. With a rate and a filter, the velocity is what
+    the real-time estimator computes: the backward difference of the sampled position through
+    the Tustin Butterworth filter of :func:`codegen.estimators.butterworth_lowpass`. Built as a
+    series connection of state-space blocks, so the plant's double pole is never cancelled
+    numerically.
+    """
+    T = None if rate is None else 1.0 / rate
+    P = control.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], np.eye(2), [[0.0], [0.0]])
+    if T is not None:
+        P = control.c2d(P, T, "zoh")
+    if filter_hz is not None and T is not None:
+        difference = control.ss(control.tf([1.0, -1.0], [T, 0.0], T))  # (z - 1) / (T z)
+        velocity = control.series(difference, butterworth_lowpass(filter_order, filter_hz, T))
+        Kpos = control.parallel(control.ss([], [], [], [[kp]], T), kv * velocity)
+        pick_position = np.array([[1.0, 0.0]])
+        K = control.ss(Kpos.A, Kpos.B @ pick_position, Kpos.C, Kpos.D @ pick_position, T)
+    elif filter_hz is not None:
+        wc = 2 * math.pi * filter_hz
+        k = np.arange(1, filter_order + 1)
+        den = np.real(np.poly(wc * np.exp(1j * np.pi * (2 * k + filter_order - 1) / (2 * filter_order))))
+        F = control.ss(control.tf([wc**filter_order], den))
+        K = control.append(control.ss([], [], [], [[kp]], 0), kv * F)
+        K = control.ss(K.A, K.B, np.ones((1, 2)) @ K.C, np.ones((1, 2)) @ K.D, K.dt)
+    else:
+        K = control.ss([], [], [], [[kp, kv]], T if T else 0)
+    L = control.series(P, K)
+    if T is not None and delay_steps > 0:
+        D = control.ss(control.tf([1.0], [1.0] + [0.0] * delay_steps, T))
+        L = control.series(D, L)
+    return L
+
+
+def closed_loop_poles(L) -> np.ndarray:
+    """Poles of the unity negative feedback loop around L (eigenvalues of A − B C / (1 + D))."""
+    A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (L.A, L.B, L.C, L.D))
+    return np.linalg.eigvals(A - B @ C / (1.0 + D[0, 0]))
+
+
+def is_stable(L) -> bool:
+    p = closed_loop_poles(L)
+    return bool(np.all(np.abs(p) < 1.0) if L.isdtime() else np.all(p.real < 0))
+
+
+def upper_gain_margin(L, k_max: float = 1e6) -> float:
+    """Largest factor k > 1 by which L can be scaled before the closed loop is unstable (bisection)."""
+    def scaled(k):
+        return control.ss(L.A, L.B, k * np.asarray(L.C), k * np.asarray(L.D), L.dt)
+
+    if not is_stable(L):
+        return 0.0
+    lo, hi = 1.0, 2.0
+    while is_stable(scaled(hi)):
+        lo, hi = hi, 2 * hi
+        if hi > k_max:
+            return math.inf
+    for _ in range(60):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if is_stable(scaled(mid)) else (lo, mid)
+    return float(lo)
+
+
+def margins(L) -> dict:
+    """Gain margin (upper, by bisection on the loop gain; ratio and dB), phase margin (deg) and
+    gain-crossover frequency (rad/s, python-control's ``stability_margins``)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        _, pm, _, _, wgc, _ = control.stability_margins(L)
+    gm = upper_gain_margin(L)
+    return {
+        "gain_margin": gm if np.isfinite(gm) else None,
+        "gain_margin_db": 20 * math.log10(gm) if np.isfinite(gm) and gm > 0 else None,
+        "phase_margin_deg": float(pm) if np.isfinite(pm) else None,
+        "gain_crossover_rad_s": float(wgc) if np.isfinite(wgc) else None,
+    }
+
+
+def id_loop(kp: float, kv: float, rate: float | None, delay_steps: int = 1, filter_hz: float | None = None) -> dict:
+    """Closed-loop poles, stability and margins of the ID loop with gains Kp (1/s²), Kv (1/s)."""
+    L = open_loop(kp, kv, rate, delay_steps, filter_hz)
+    p = closed_loop_poles(L)
+    out = {"kp": float(kp), "kv": float(kv), "rate_hz": rate, "delay_steps": int(delay_steps) if rate else 0,
+           "filter_hz": filter_hz, "poles": [[float(z.real), float(z.imag)] for z in p],
+           "stable": is_stable(L), **margins(L)}
+    if L.isdtime():
+        out["spectral_radius"] = float(np.max(np.abs(p)))
+    return out
+
+
+def kv_limit(rate: float, delay_steps: int = 1, filter_hz: float | None = None, kp: float | None = None,
+             kv_max: float = 1e7) -> float:
+    """Largest Kv (1/s) keeping the sampled ID loop stable.
+
+    ``kp`` None: the critically damped family Kp = (Kv/2)²; otherwise Kp fixed at that value.
+    Returns ``inf`` if stable up to ``kv_max``, 0 if unstable already at tiny Kv.
+    """
+    def stable(kv):
+        return is_stable(open_loop((kv / 2) ** 2 if kp is None else kp, kv, rate, delay_steps, filter_hz))
+
+    lo, hi = 1e-3, 1.0
+    if not stable(lo):
+        return 0.0
+    while stable(hi):
+        lo, hi = hi, hi * 2
+        if hi > kv_max:
+            return math.inf
+    for _ in range(50):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+        if hi / lo < 1 + 1e-9:
+            break
+    return float(lo)
+
+
+def kv_limits(rates=(100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0),
+              cutoffs_hz=(2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 400.0), rate: float = 1000.0,
+              delay_steps: int = 1) -> dict:
+    """Kv limit (critically damped family) vs control rate (no filter) and vs filter cutoff at ``rate``."""
+    return {
+        "family": "critically damped, Kp = (Kv/2)^2",
+        "delay_steps": int(delay_steps),
+        "vs_rate": [{"rate_hz": float(f), "kv_max": kv_limit(f, delay_steps)} for f in rates],
+        "vs_cutoff": [{"cutoff_hz": float(c), "kv_max": kv_limit(rate, delay_steps, c)}
+                      for c in cutoffs_hz if c < rate / 2],
+        "no_filter_at_rate": kv_limit(rate, delay_steps),
+        "rate_hz": float(rate),
+    }
