@@ -18,8 +18,7 @@ setup: $(VENV)/.installed
 	$(VENV)/bin/ospnn native
 
 report: setup
-	$(VENV)/bin/ospnn model
-	$(VENV)/bin/ospnn simulate --out reports/out/simulate
+	$(VENV)/bin/ospnn report
 
 test: setup
 	$(VENV)/bin/pytest

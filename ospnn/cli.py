@@ -24,6 +24,12 @@ def _cmd_model(args) -> int:
     return 0
 
 
+def _cmd_report(args) -> int:
+    from reports import main_report
+
+    return main_report(args.config, args.out)
+
+
 def _cmd_verify(args) -> int:
     from analysis.verify import main_verify
 
@@ -102,6 +108,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="TOML configuration file")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(run=_cmd_bench)
+
+    p = sub.add_parser("report", help="build the PDF report (default reports/out/ospnn-report.pdf)")
+    p.add_argument("--config", default=None, help="TOML configuration file or a shipped scenario name")
+    p.add_argument("--out", default=None, help="output PDF (default reports/out/ospnn-report.pdf)")
+    p.set_defaults(run=_cmd_report)
 
     p = sub.add_parser("verify", help="properties P1-P4, Lyapunov bounds (56-57), linear analyses")
     p.add_argument("--config", default=None, help="TOML configuration file or a shipped scenario name")
