@@ -62,7 +62,7 @@ def _cmd_simulate(args) -> int:
         summaries = {config.sensing.estimator: summary}
     diverged = False
     for est, summary in summaries.items():
-        label = f"{title}, velocity estimator {est}" if realtime else title
+        label = f"{title} analogue" + (f", velocity estimator {est}" if realtime else "")
         print(table1_text(summary["controllers"], paper, label))
         vel = ", ".join(f"{c} {m['velocity_rms_error']:.4f}" for c, m in summary["controllers"].items())
         print(f"velocity RMS error (rad/s): {vel}")

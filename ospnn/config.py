@@ -346,6 +346,15 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
     return config_from_dict(data, source)
 
 
+def with_scenario(config: Config, name: str) -> Config:
+    """``config`` with a shipped scenario's values laid over it (e.g. the report's §4.2 runs
+    use the user's configuration with ``realtime.toml`` on top)."""
+    path = SCENARIOS_DIR / f"{name}.toml"
+    if not path.is_file():
+        raise ConfigError(f"no shipped scenario named {name!r} (known: {', '.join(scenario_names())})")
+    return config_from_dict(_merge(config.to_dict(), tomllib.loads(path.read_text())), f"{path} over the configuration")
+
+
 def config_from_dict(data: dict, source: str = "dict") -> Config:
     """Build and validate a :class:`Config` from a nested dictionary."""
     config = _build(Config, data, "", source)

@@ -27,7 +27,7 @@ import numpy as np
 
 from ospnn import progress
 from ospnn.cache import write_atomic
-from ospnn.config import Config, load_config
+from ospnn.config import Config, load_config, with_scenario
 from reports.inputs import AUTO, REPO_ROOT, Optional_, config_toml, crosscheck, resolve, versions
 
 DEFAULT_OUT = REPO_ROOT / "reports" / "out" / "ospnn-report.pdf"
@@ -154,8 +154,10 @@ def collect(config: Config, out_pdf: Path, *, bench_seconds, bench_repeats, benc
     runs_here = realtime is AUTO or callable(realtime)
     if runs_here and paths["realtime"].is_dir():
         shutil.rmtree(paths["realtime"])  # logs of an earlier build must not be mistaken for this one's
-    rt = resolve(realtime, "sim.study", "run_realtime", lambda fn: _call_realtime(fn, config, paths["realtime"]),
-                 "real-time emulation")
+    # §4.2 runs the realtime scenario (sensing and the gains it forces) over this configuration
+    realtime_config = with_scenario(config, "realtime")
+    rt = resolve(realtime, "sim.study", "run_realtime",
+                 lambda fn: _call_realtime(fn, realtime_config, paths["realtime"]), "real-time emulation")
     if rt.seconds is not None:
         timings["real-time emulation"] = rt.seconds
     rt_runs = _load_runs(paths["realtime"], rt.value) if rt.available and runs_here else {}

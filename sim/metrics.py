@@ -52,10 +52,10 @@ def run_metrics(run: RunResult, period: float) -> dict:
     return out
 
 
-def table1_text(controllers: dict, paper: dict = PAPER_TABLE1, title: str = "Table 1") -> str:
+def table1_text(controllers: dict, paper: dict = PAPER_TABLE1, title: str = "Table 1 analogue") -> str:
     """Our maximum position errors beside the paper's, per axis (whole run and steady state)."""
     ids = [c for c in ("id", "pdg", "nn") if c in controllers]
-    lines = [f"{title} analogue: maximum position error (mm), ours (whole run / last period) vs paper"]
+    lines = [f"{title}: maximum position error (mm), ours (whole run / last period) vs paper"]
     header = f"{'axis':<6}" + "".join(f"{CONTROLLER_NAMES[c]:>30}" for c in ids)
     lines.append(header)
     for a in AXES:

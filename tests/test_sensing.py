@@ -160,7 +160,29 @@ def test_simulate_realtime_cli(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["simulate", "--config", str(cfg), "--estimator", "kalman", "--controller", "id", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "Table 2, velocity estimator kalman" in printed
+    assert "Table 2 analogue, velocity estimator kalman" in printed
     summary = json.loads((out / "summary.json").read_text())
     assert summary["estimator"] == "kalman"
     assert summary["controllers"]["id"]["velocity_rms_error"] > 0
+
+
+def test_with_scenario_lays_realtime_over_a_configuration():
+    from ospnn.config import with_scenario
+
+    base = config_from_dict({"trajectory": {"radius": 0.08}})
+    rt = with_scenario(base, "realtime")
+    assert rt.trajectory.radius == 0.08  # kept from the configuration
+    assert rt.sensing == load_config("realtime").sensing
+    assert rt.controllers.nn == load_config("realtime").controllers.nn
+    with pytest.raises(ConfigError, match="no shipped scenario named 'nope'"):
+        with_scenario(base, "nope")
+
+
+def test_section_4_1_nn_gains_diverge_under_real_sensing_and_realtime_gains_do_not(setup):
+    """The reason the realtime scenario lowers the NN gains, checked on the first seconds."""
+    model, scenario, rt_cfg = setup
+    fast = config_from_dict({"sensing": load_config("realtime").to_dict()["sensing"]})
+    run = run_loop(build_loop(model, scenario, fast, "nn"), model, fast, scenario.q0, scenario.dq0, 2.0)
+    assert run.diverged and run.t_stop < 2.0
+    run = run_loop(build_loop(model, scenario, rt_cfg, "nn"), model, rt_cfg, scenario.q0, scenario.dq0, 2.0)
+    assert run.status == "completed"
