@@ -127,47 +127,52 @@ def kalman(model: SymbolicModel, cfg: SensingConfig, period: float, q0, resoluti
 
 
 def observer_gain(period: float, poles) -> np.ndarray:
-    """Gain L (2,) placing the error poles of the current-estimate observer of a double integrator."""
+    """Gain L (3,) placing the error poles of the current-estimate observer of
+    x = (q, q̇, d) with q̈ = a_model + d and d a constant acceleration disturbance."""
     import control
 
-    A = np.array([[1.0, period], [0.0, 1.0]])
-    C = np.array([[1.0, 0.0]])
-    L = control.place(A.T, (C @ A).T, list(poles)).T.ravel()
-    return L
+    A, C = _disturbance_model(period)
+    return control.place(A.T, (C @ A).T, list(poles)).T.ravel()
+
+
+def _disturbance_model(period: float):
+    T = period
+    return np.array([[1.0, T, T**2 / 2], [0.0, 1.0, T], [0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 0.0]])
 
 
 def model_observer(model: SymbolicModel, cfg: SensingConfig, period: float, q0) -> EstimatorFunction:
-    """Observer using the applied torque through the nominal rigid-body model (aba, no friction).
+    """Observer using the applied torque through the nominal rigid-body model (aba, no friction),
+    with a disturbance state per joint for what the model lacks (friction, model error).
 
-    Prediction: q̈ = aba(q̂, q̇̂, τ), q⁻ = q̂ + T q̇̂ + T²/2 q̈, q̇⁻ = q̇̂ + T q̈; correction with
-    the innovation q_meas − q⁻ and a gain placing the error poles of the per-joint double
-    integrator. The nominal model is used rather than the NN's learned one: it is known
-    exactly here, it is in joint space where the encoders are, and it keeps the observer
-    independent of the controller under test (for the NN controller that is model knowledge
-    the controller itself does without, so the model-free Kalman filter is the fair fix).
+    Prediction: a = aba(q̂, q̇̂, τ) + d̂, q⁻ = q̂ + T q̇̂ + T²/2 a, q̇⁻ = q̇̂ + T a, d⁻ = d̂;
+    correction with the innovation q_meas − q⁻ and a gain (python-control ``place``) putting
+    the three error poles of each joint at the configured places. The nominal model is used
+    rather than the NN's learned one: it lives in joint space where the encoders are and keeps
+    the observer independent of the controller under test; the disturbance state removes the
+    bias the unmodelled friction would otherwise cause.
     """
     n = model.nv
     if cfg.observer_poles:
         poles = np.asarray(cfg.observer_poles, dtype=float)
     else:
         z = np.exp(-2 * np.pi * cfg.observer_bandwidth_hz * period)
-        poles = np.array([z, z * 0.999])  # distinct poles for place()
+        poles = np.array([z, z * 0.999, z * 0.998])  # distinct poles for place()
     L = observer_gain(period, poles)
-    A = np.array([[1.0, period], [0.0, 1.0]])
-    C = np.array([[1.0, 0.0]])
+    A, C = _disturbance_model(period)
     err_poles = np.linalg.eigvals(A - np.outer(L, C @ A))
     if np.any(np.abs(err_poles) >= 1):
         raise ConfigError(f"sensing.observer_poles give unstable error dynamics: poles {err_poles}")
-    q_meas, dq_true, tau, s = _signature(n, 2 * n)
-    q_hat, dq_hat = s[:n], s[n:]
-    ddq = model.functions["aba"](q_hat, dq_hat, tau)
-    q_pred = q_hat + period * dq_hat + period**2 / 2 * ddq
-    dq_pred = dq_hat + period * ddq
+    q_meas, dq_true, tau, s = _signature(n, 3 * n)
+    q_hat, dq_hat, d_hat = s[:n], s[n:2 * n], s[2 * n:]
+    acc = model.functions["aba"](q_hat, dq_hat, tau) + d_hat
+    q_pred = q_hat + period * dq_hat + period**2 / 2 * acc
+    dq_pred = dq_hat + period * acc
     innovation = q_meas - q_pred
     q_new = q_pred + L[0] * innovation
     dq_new = dq_pred + L[1] * innovation
-    s0 = np.concatenate([np.asarray(q0, dtype=float), np.zeros(n)])
-    f = _function(q_meas, dq_true, tau, s, q_new, dq_new, ca.vertcat(q_new, dq_new))
+    d_new = d_hat + L[2] * innovation
+    s0 = np.concatenate([np.asarray(q0, dtype=float), np.zeros(2 * n)])
+    f = _function(q_meas, dq_true, tau, s, q_new, dq_new, ca.vertcat(q_new, dq_new, d_new))
     return EstimatorFunction("model-observer", f, s0, np.tile(err_poles, n))
 
 

@@ -239,7 +239,8 @@ class SensingConfig:
     * ``kalman``: steady-state Kalman filter on a per-joint constant-acceleration model
       (python-control's dlqe), model-free;
     * ``model-observer``: an observer that predicts with the nominal rigid-body model
-      (aba, no friction) and the applied torque, corrected by pole-placed output injection.
+      (aba, no friction) and the applied torque, with a disturbance state per joint for the
+      unmodelled friction, corrected by pole-placed output injection.
     """
 
     estimator: str = "ideal"
@@ -266,7 +267,8 @@ class SensingConfig:
     observer_bandwidth_hz: float = 50.0
     """Model-based observer: both error poles at z = exp(-2 pi f T)."""
     observer_poles: tuple[float, ...] = ()
-    """Explicit z-plane error poles (2 values) of the model-based observer, overriding the bandwidth."""
+    """Explicit z-plane error poles (3 values: position, velocity, disturbance) of the
+    model-based observer, overriding the bandwidth."""
 
     def check(self, where: str) -> None:
         if self.estimator not in ESTIMATORS:
@@ -283,8 +285,8 @@ class SensingConfig:
         _positive(where, "kalman_jerk_std", self.kalman_jerk_std)
         _positive(where, "observer_bandwidth_hz", self.observer_bandwidth_hz)
         if self.observer_poles:
-            if len(self.observer_poles) != 2:
-                raise ConfigError(f"'{where}.observer_poles' needs 2 values, got {self.observer_poles!r}")
+            if len(self.observer_poles) != 3:
+                raise ConfigError(f"'{where}.observer_poles' needs 3 values, got {self.observer_poles!r}")
             if any(abs(z) >= 1 for z in self.observer_poles):
                 raise ConfigError(
                     f"'{where}.observer_poles' = {self.observer_poles!r}: unstable observer gains "

@@ -74,14 +74,23 @@ def _accepts(fn, name: str) -> bool:
         return False
 
 
+OBSERVER_LABEL = "model-observer-restored-gains"
+
+
 def _call_verify(fn, config: Config):
     """Call run_verify on the default region, with its time series for the plots when it offers them."""
     return fn(config, keep_signals=True) if _accepts(fn, "keep_signals") else fn(config)
 
 
-def _call_realtime(fn, config: Config, out_dir: Path):
-    """Call run_realtime, asking for its logs in ``out_dir`` when it accepts that argument."""
-    return fn(config, out_dir=out_dir) if _accepts(fn, "out_dir") else fn(config)
+def _call_realtime(fn, config: Config, out_dir: Path, extra: dict | None = None):
+    """Call run_realtime, asking for its logs in ``out_dir`` (and the extra configurations)
+    when it accepts those arguments."""
+    kwargs = {}
+    if _accepts(fn, "out_dir"):
+        kwargs["out_dir"] = out_dir
+    if extra and _accepts(fn, "extra"):
+        kwargs["extra"] = extra
+    return fn(config, **kwargs)
 
 
 def _load_runs(folder: Path, value: dict) -> dict:
@@ -154,10 +163,13 @@ def collect(config: Config, out_pdf: Path, *, bench_seconds, bench_repeats, benc
     runs_here = realtime is AUTO or callable(realtime)
     if runs_here and paths["realtime"].is_dir():
         shutil.rmtree(paths["realtime"])  # logs of an earlier build must not be mistaken for this one's
-    # §4.2 runs the realtime scenario (sensing and the gains it forces) over this configuration
+    # §4.2 runs the realtime scenario (sensing and the gains it forces) over this configuration,
+    # then the observer scenario with the NN gains it allows
     realtime_config = with_scenario(config, "realtime")
+    observer = {OBSERVER_LABEL: with_scenario(config, "realtime-observer")}
     rt = resolve(realtime, "sim.study", "run_realtime",
-                 lambda fn: _call_realtime(fn, realtime_config, paths["realtime"]), "real-time emulation")
+                 lambda fn: _call_realtime(fn, realtime_config, paths["realtime"], observer),
+                 "real-time emulation")
     if rt.seconds is not None:
         timings["real-time emulation"] = rt.seconds
     rt_runs = _load_runs(paths["realtime"], rt.value) if rt.available and runs_here else {}

@@ -55,19 +55,23 @@ def run_study(config: Config, controllers=CONTROLLERS, out_dir: Path | None = No
 
 
 def run_realtime(config: Config, estimators=REALTIME_ESTIMATORS, controllers=CONTROLLERS,
-                 out_dir: Path | None = None) -> dict:
+                 out_dir: Path | None = None, extra: dict[str, Config] | None = None) -> dict:
     """The section 4.2 comparison: every controller under every velocity estimator.
 
-    Returns ``{"estimators": {name: summary of run_study}, "paper_table2_mm": ...}``; with
-    ``out_dir``, each estimator's outputs go to ``out_dir/<estimator>/`` and the whole
-    comparison to ``out_dir/realtime.json``.
+    The controller gains are ``config``'s for every estimator; ``extra`` adds whole
+    configurations under their own labels (e.g. the observer with the gains it allows).
+    Returns ``{"estimators": {label: summary of run_study}, "paper_table2_mm": ...}``; with
+    ``out_dir``, each one's outputs go to ``out_dir/<label>/`` and the whole comparison to
+    ``out_dir/realtime.json``.
     """
     result = {"estimators": {}, "paper_table2_mm": PAPER_TABLE2, "config_digest": config.digest()}
-    for est in estimators:
-        cfg = dataclasses.replace(config, sensing=dataclasses.replace(config.sensing, estimator=est))
-        progress.report(f"real-time emulation with the {est} velocity estimator")
-        summary, _ = run_study(cfg, controllers, None if out_dir is None else Path(out_dir) / est)
-        result["estimators"][est] = summary
+    variants = {est: dataclasses.replace(config, sensing=dataclasses.replace(config.sensing, estimator=est))
+                for est in estimators}
+    variants.update(extra or {})
+    for label, cfg in variants.items():
+        progress.report(f"real-time emulation: {label} (velocity estimator {cfg.sensing.estimator})")
+        summary, _ = run_study(cfg, controllers, None if out_dir is None else Path(out_dir) / label)
+        result["estimators"][label] = summary
     if out_dir is not None:
         write_atomic(Path(out_dir) / "realtime.json", json.dumps(result, indent=2))
     return result

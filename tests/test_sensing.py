@@ -122,7 +122,7 @@ def test_realtime_scenario_is_shipped_and_valid():
     [
         ({"resolution": [-1e-4] * 6}, r"'sensing.resolution' must be positive"),
         ({"lpf_cutoff_hz": 600.0}, r"'sensing.lpf_cutoff_hz' = 600 Hz is not below the Nyquist frequency 500 Hz"),
-        ({"observer_poles": [0.5, 1.2]}, r"unstable observer gains"),
+        ({"observer_poles": [0.5, 0.6, 1.2]}, r"unstable observer gains"),
         ({"estimator": "magic"}, r"'sensing.estimator' must be one of"),
         ({"delay_samples": -1}, r"'sensing.delay_samples' must be non-negative"),
     ],
@@ -186,3 +186,20 @@ def test_section_4_1_nn_gains_diverge_under_real_sensing_and_realtime_gains_do_n
     assert run.diverged and run.t_stop < 2.0
     run = run_loop(build_loop(model, scenario, rt_cfg, "nn"), model, rt_cfg, scenario.q0, scenario.dq0, 2.0)
     assert run.status == "completed"
+
+
+def test_observer_scenario_is_shipped_and_its_disturbance_state_removes_friction_bias(setup):
+    """With friction on and no quantisation, the model-based observer's estimate of a real run
+    is unbiased: its disturbance state takes up the friction the nominal model lacks."""
+    model, scenario, _ = setup
+    cfg = load_config("realtime-observer")
+    assert cfg.sensing.estimator == "model-observer" and cfg.sensing.quantise
+    plain = config_from_dict({"sensing": {"estimator": "model-observer", "observer_bandwidth_hz": 18.0},
+                              "simulation": {"log_decimation": 1}})
+    run = run_loop(build_loop(model, scenario, plain, "pdg"), model, plain, scenario.q0, scenario.dq0, 3.0)
+    assert run.status == "completed"
+    late = run.t > 1.0
+    err = run.dq_hat[late] - run.dq[late]
+    # without a disturbance state this observer erred by about 0.1 rad/s RMS in the realtime runs
+    assert np.sqrt(np.mean(err**2)) < 0.05 * np.sqrt(np.mean(run.dq[late] ** 2))
+    assert np.all(np.abs(np.mean(err, axis=0)) < 5e-3)
