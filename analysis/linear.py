@@ -142,9 +142,10 @@ def margins(L) -> dict:
     }
 
 
-def id_loop(kp: float, kv: float, rate: float | None, delay_steps: int = 1, filter_hz: float | None = None) -> dict:
+def id_loop(kp: float, kv: float, rate: float | None, delay_steps: int = 1, filter_hz: float | None = None,
+            filter_order: int = 2) -> dict:
     """Closed-loop poles, stability and margins of the ID loop with gains Kp (1/s²), Kv (1/s)."""
-    L = open_loop(kp, kv, rate, delay_steps, filter_hz)
+    L = open_loop(kp, kv, rate, delay_steps, filter_hz, filter_order)
     p = closed_loop_poles(L)
     out = {"kp": float(kp), "kv": float(kv), "rate_hz": rate, "delay_steps": int(delay_steps) if rate else 0,
            "filter_hz": filter_hz, "poles": [[float(z.real), float(z.imag)] for z in p],
@@ -155,14 +156,15 @@ def id_loop(kp: float, kv: float, rate: float | None, delay_steps: int = 1, filt
 
 
 def kv_limit(rate: float, delay_steps: int = 1, filter_hz: float | None = None, kp: float | None = None,
-             kv_max: float = 1e7) -> float:
+             kv_max: float = 1e7, filter_order: int = 2) -> float:
     """Largest Kv (1/s) keeping the sampled ID loop stable.
 
     ``kp`` None: the critically damped family Kp = (Kv/2)²; otherwise Kp fixed at that value.
     Returns ``inf`` if stable up to ``kv_max``, 0 if unstable already at tiny Kv.
     """
     def stable(kv):
-        return is_stable(open_loop((kv / 2) ** 2 if kp is None else kp, kv, rate, delay_steps, filter_hz))
+        return is_stable(open_loop((kv / 2) ** 2 if kp is None else kp, kv, rate, delay_steps, filter_hz,
+                                   filter_order))
 
     lo, hi = 1e-3, 1.0
     if not stable(lo):
@@ -181,13 +183,13 @@ def kv_limit(rate: float, delay_steps: int = 1, filter_hz: float | None = None, 
 
 def kv_limits(rates=(100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0),
               cutoffs_hz=(2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 400.0), rate: float = 1000.0,
-              delay_steps: int = 1) -> dict:
+              delay_steps: int = 1, filter_order: int = 2) -> dict:
     """Kv limit (critically damped family) vs control rate (no filter) and vs filter cutoff at ``rate``."""
     return {
         "family": "critically damped, Kp = (Kv/2)^2",
         "delay_steps": int(delay_steps),
         "vs_rate": [{"rate_hz": float(f), "kv_max": kv_limit(f, delay_steps)} for f in rates],
-        "vs_cutoff": [{"cutoff_hz": float(c), "kv_max": kv_limit(rate, delay_steps, c)}
+        "vs_cutoff": [{"cutoff_hz": float(c), "kv_max": kv_limit(rate, delay_steps, c, filter_order=filter_order)}
                       for c in cutoffs_hz if c < rate / 2],
         "no_filter_at_rate": kv_limit(rate, delay_steps),
         "rate_hz": float(rate),

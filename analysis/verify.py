@@ -55,7 +55,7 @@ def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMP
     keep_signals : bool
         Also return the time series (numpy arrays) under ``"_signals"`` (not JSON-ready), for plots.
     """
-    from ospnn.config import Config
+    from ospnn.config import Config, with_scenario
     from sim.compiled import simulate
     from sim.scenario import make_scenario
     from symbolic import load_model
@@ -101,26 +101,27 @@ def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMP
     cfg_id = config.controllers.id
     rate = float(config.simulation.control_rate)
     grid = linear_grid or {}
-    sensing = getattr(config, "sensing", None)
-    realtime_cutoff = float(sensing.lpf_cutoff_hz) if sensing is not None else None
+    realtime = with_scenario(config, "realtime").sensing  # the filter of the real-time setting
+    realtime_cutoff, order = float(realtime.lpf_cutoff_hz), int(realtime.lpf_order)
     lin = {
         "filtered_error": [linear.filtered_error_loop(l, li) for l, li in sorted(set(zip(cfg_nn.lam, cfg_nn.lam_i)))],
         "id_loop_continuous": linear.id_loop(cfg_id.kp[0], cfg_id.kv[0], None),
         "id_loop": linear.id_loop(cfg_id.kp[0], cfg_id.kv[0], rate, LINEAR_DELAY_STEPS),
         "id_loop_no_delay": linear.id_loop(cfg_id.kp[0], cfg_id.kv[0], rate, 0),
-        "kv_limits": linear.kv_limits(rate=rate, delay_steps=LINEAR_DELAY_STEPS,
+        "kv_limits": linear.kv_limits(rate=rate, delay_steps=LINEAR_DELAY_STEPS, filter_order=order,
                                       **({"rates": grid["rates"]} if "rates" in grid else {}),
                                       **({"cutoffs_hz": grid["cutoffs_hz"]} if "cutoffs_hz" in grid else {})),
         "configured": {"rate_hz": rate, "kv": float(cfg_id.kv[0]), "kp": float(cfg_id.kp[0]),
                        "filter_hz": None, "realtime_filter_hz": realtime_cutoff},
         "assumptions": ("per-axis unit double integrator (exact-model ID), ZOH, one-step computation delay, "
-                        "velocity by backward difference through the second-order Tustin Butterworth of the diff-lpf estimator; Kv limit for the critically damped family "
+                        f"velocity by backward difference through the order-{order} Tustin Butterworth of the diff-lpf estimator; Kv limit for the critically damped family "
                         "Kp = (Kv/2)^2; the simulation default has no filter"),
     }
     if realtime_cutoff is not None and realtime_cutoff < rate / 2:
         lin["id_loop_realtime_filter"] = linear.id_loop(cfg_id.kp[0], cfg_id.kv[0], rate, LINEAR_DELAY_STEPS,
-                                                        realtime_cutoff)
-        lin["kv_limit_realtime_filter"] = linear.kv_limit(rate, LINEAR_DELAY_STEPS, realtime_cutoff)
+                                                        realtime_cutoff, order)
+        lin["kv_limit_realtime_filter"] = linear.kv_limit(rate, LINEAR_DELAY_STEPS, realtime_cutoff,
+                                                          filter_order=order)
     failures = [f"{name}: {_where(name, p)}" for name, p in props.items() if not p["holds"]]
     result = {
         "region": reg.describe(model, min(samples, 2000), seed),

@@ -65,10 +65,30 @@ def table_sentences(controllers: dict, paper: dict | None, what: str) -> list[st
     return out
 
 
+def paper_claim_sentences(controllers: dict) -> list[str]:
+    """The paper's qualitative Table 1 claim, checked: NN comparable to inverse dynamics
+    (last-period per-axis maximum within 2x of ID's) and PD + gravity several times worse."""
+    ids = ("id", "pdg", "nn")
+    if not all(c in controllers and not controllers[c].get("diverged") for c in ids):
+        return []
+    steady = {c: controllers[c]["steady_max_abs_error_mm"] for c in ids}
+    axes = [a for a in steady["id"] if steady["id"][a] > 0]
+    within = [a.upper() for a in axes if steady["nn"][a] <= 2 * steady["id"][a]]
+    pdg_ratio = [steady["pdg"][a] / steady["id"][a] for a in axes]
+    return [
+        f"The paper's claim that the NN controller is comparable to inverse dynamics holds here on "
+        f"{len(within)} of {len(axes)} axes (last-period maximum within 2× of inverse dynamics' on "
+        f"{', '.join(within) or 'none'}).",
+        f"PD + gravity is {min(pdg_ratio):.1f}–{max(pdg_ratio):.1f}× worse than inverse dynamics per axis "
+        "(last period).",
+    ]
+
+
 def discussion(study: dict, realtime: dict | None, analysis: dict | None, bench: dict | None,
                paper_table1: dict, paper_table2: dict) -> list[str]:
     """Bullet sentences computed from the report's inputs."""
-    out = table_sentences(study["controllers"], paper_table1, "Simulation (§4.1)")
+    out = paper_claim_sentences(study["controllers"])
+    out += table_sentences(study["controllers"], paper_table1, "Simulation (§4.1)")
     nn = study["controllers"].get("nn")
     if nn and not nn.get("diverged"):
         whole = max(nn["max_abs_error_mm"].values())

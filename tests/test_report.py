@@ -186,6 +186,9 @@ def test_discussion_follows_the_numbers():
     # paper: X NN, Y ID, Z NN; ours (whole run): X ID, Y NN, Z ID
     assert "(whole run) matches the paper's on 0 of 3 axes" in text
     assert "(last period) matches the paper's on 2 of 3 axes" in text
+    # NN last period 0.5 vs ID 1, 5, 2: within 2x on every axis; PD + gravity 10/1, 20/5, 6/2
+    assert "comparable to inverse dynamics holds here on 3 of 3 axes" in text
+    assert "PD + gravity is 3.0–10.0× worse than inverse dynamics" in text
 
 
 def test_main_report_refuses_a_bad_configuration(tmp_path, capsys):
