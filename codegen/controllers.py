@@ -60,7 +60,7 @@ def _symbols(model: SymbolicModel, ns: int):
     return ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("t"), ca.SX.sym("s", ns)
 
 
-def _function(name, q, dq, t, s, tau, s_next, diag) -> ca.Function:
+def _function(q, dq, t, s, tau, s_next, diag) -> ca.Function:
     return ca.Function(
         "ctrl", [q, dq, t, s], [tau, s_next, diag], ["q", "dq", "t", "s"], ["tau", "s_next", "diag"]
     )
@@ -74,7 +74,7 @@ def inverse_dynamics(model: SymbolicModel, traj: Circle, cfg: InverseDynamicsCon
     a_cmd = k["xddot_d"] + ca.DM(cfg.kv) * k["e_dot"] + ca.DM(cfg.kp) * k["e"]
     F = f["Mx"](q) @ a_cmd + f["Bx"](q, dq) @ k["xdot"] + f["gx"](q)
     tau = k["J"].T @ F
-    return ControllerFunction("id", _function("id", q, dq, t, s, tau, s, ca.SX.zeros(N_DIAG)), np.zeros(1))
+    return ControllerFunction("id", _function(q, dq, t, s, tau, s, ca.SX.zeros(N_DIAG)), np.zeros(1))
 
 
 def pd_gravity(model: SymbolicModel, traj: Circle, cfg: PDGravityConfig) -> ControllerFunction:
@@ -82,7 +82,7 @@ def pd_gravity(model: SymbolicModel, traj: Circle, cfg: PDGravityConfig) -> Cont
     q, dq, t, s = _symbols(model, 1)
     k = _tracking(model, q, dq, t, traj)
     tau = k["J"].T @ (ca.DM(cfg.kp) * k["e"] + ca.DM(cfg.kv) * k["e_dot"]) + model.functions["g"](q)
-    return ControllerFunction("pdg", _function("pdg", q, dq, t, s, tau, s, ca.SX.zeros(N_DIAG)), np.zeros(1))
+    return ControllerFunction("pdg", _function(q, dq, t, s, tau, s, ca.SX.zeros(N_DIAG)), np.zeros(1))
 
 
 @dataclass(frozen=True)
@@ -182,7 +182,7 @@ def nn_adaptive(model: SymbolicModel, traj: Circle, cfg: NNConfig, control_perio
     tau = k["J"].T @ F
     s_next = s + control_period * ca.vertcat(*ds_parts)
     diag = ca.vertcat(*diag_w, *diag_v, ca.norm_2(r))
-    return ControllerFunction("nn", _function("nn", q, dq, t, s, tau, s_next, diag), nn_initial_state(n, cfg))
+    return ControllerFunction("nn", _function(q, dq, t, s, tau, s_next, diag), nn_initial_state(n, cfg))
 
 
 def plant_step(model: SymbolicModel, h: float) -> ca.Function:
@@ -215,7 +215,7 @@ def observe(model: SymbolicModel, traj: Circle) -> ca.Function:
 def zero_torque(model: SymbolicModel) -> ControllerFunction:
     """τ = 0: the free plant, for conservation checks."""
     q, dq, t, s = _symbols(model, 1)
-    return ControllerFunction("zero", _function("zero", q, dq, t, s, ca.SX.zeros(model.nv), s, ca.SX.zeros(N_DIAG)), np.zeros(1))
+    return ControllerFunction("zero", _function(q, dq, t, s, ca.SX.zeros(model.nv), s, ca.SX.zeros(N_DIAG)), np.zeros(1))
 
 
 def controller_function(name: str, model: SymbolicModel, traj: Circle, config) -> ControllerFunction:

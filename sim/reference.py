@@ -149,6 +149,18 @@ def _controller(name: str, robot: _Robot, scenario: Scenario, config: Config):
     raise ValueError(f"unknown controller {name!r}")
 
 
+def _rk4_step(robot: _Robot, q, dq, tau, h):
+    """One classical RK4 step of the plant with the torque held."""
+    def rate(x, v):
+        return v, robot.acceleration(x, v, tau)
+
+    k1q, k1v = rate(q, dq)
+    k2q, k2v = rate(q + h / 2 * k1q, dq + h / 2 * k1v)
+    k3q, k3v = rate(q + h / 2 * k2q, dq + h / 2 * k2v)
+    k4q, k4v = rate(q + h * k3q, dq + h * k3v)
+    return q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q), dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+
+
 def reference_run(d: RobotDescription, scenario: Scenario, config: Config, controller: str, duration: float) -> RunResult:
     """The closed loop in Python; same sampling, hold, RK4, logging and divergence rules."""
     sim = config.simulation
@@ -184,14 +196,7 @@ def reference_run(d: RobotDescription, scenario: Scenario, config: Config, contr
             break
         s = s_next
         for _ in range(sim.substeps):
-            def f(x, v):
-                return v, robot.acceleration(x, v, tau)
-            k1q, k1v = f(q, dq)
-            k2q, k2v = f(q + h / 2 * k1q, dq + h / 2 * k1v)
-            k3q, k3v = f(q + h / 2 * k2q, dq + h / 2 * k2v)
-            k4q, k4v = f(q + h * k3q, dq + h * k3v)
-            q = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
-            dq = dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            q, dq = _rk4_step(robot, q, dq, tau, h)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             status, t_stop = 1, (k + 1) * dt
             break

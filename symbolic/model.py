@@ -19,7 +19,7 @@ import numpy as np
 
 from ospnn import progress
 from ospnn.cache import building_entry, cache_root, content_key, verify_manifest, write_manifest
-from ospnn.config import Config, FrictionConfig, ModelConfig
+from ospnn.config import Config, ModelConfig
 from symbolic import native
 from symbolic.description import RobotDescription, load_description
 from symbolic.friction import friction_expression
@@ -223,9 +223,9 @@ def _joint_space_functions(description: RobotDescription):
     )
     entry = cache_root() / "derived" / key
     status = "hit"
-    if entry.exists() and verify_manifest(entry) is None:
-        progress.report(f"cache entry {entry} is corrupt or incomplete: rebuilding it")
     if verify_manifest(entry) is None:
+        if entry.exists():
+            progress.report(f"cache entry {entry} is corrupt or incomplete: rebuilding it")
         status = "miss"
         with progress.step(f"deriving {description.name} with Pinocchio on CasADi SX"):
             with building_entry(entry) as tmp:
