@@ -7,3 +7,6 @@
 ``linear``      filtered-error loop and the sampled inverse-dynamics loop (python-control)
 ``verify``      everything above as one JSON-ready result, a table, plots, a CLI entry point
 """
+
+if __name__ != "ospnn.analysis":  # the repository root on sys.path would load this folder twice
+    raise ImportError(f"import ospnn.analysis, not {__name__}: the folder analysis/ installs as ospnn.analysis")

@@ -1,6 +1,6 @@
 """Batched evaluation of CasADi Functions over many states, returned as numpy arrays.
 
-The numpy accessors of :class:`symbolic.model.SymbolicModel` evaluate one state at a time and
+The numpy accessors of :class:`ospnn.symbolic.model.SymbolicModel` evaluate one state at a time and
 refuse near-singular poses; the analyses evaluate thousands of states, some of them on purpose
 close to a singularity, so they call the Functions directly through ``Function.map``.
 """

@@ -23,7 +23,7 @@ import warnings
 import control
 import numpy as np
 
-from codegen.estimators import butterworth_lowpass
+from ospnn.codegen.estimators import butterworth_lowpass
 
 
 def filtered_error_loop(lam: float, lam_i: float) -> dict:
@@ -68,7 +68,7 @@ def open_loop(kp: float, kv: float, rate: float | None = None, delay_steps: int 
     ``rate`` None gives the continuous loop (Kv s + Kp)/s² (no delay), the velocity optionally
     through a continuous Butterworth low-pass. With a rate and a filter, the velocity is what
     the real-time estimator computes: the backward difference of the sampled position through
-    the Tustin Butterworth filter of :func:`codegen.estimators.butterworth_lowpass`. Built as a
+    the Tustin Butterworth filter of :func:`ospnn.codegen.estimators.butterworth_lowpass`. Built as a
     series connection of state-space blocks, so the plant's double pole is never cancelled
     numerically.
     """

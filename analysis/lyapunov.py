@@ -5,7 +5,7 @@ Estimates, not certified bounds; the assumptions, plainly:
 * **Ideal weights Z.** Each network has the controller's architecture and inputs
   (z_M = [1, q] -> vec Mx, z_B = [1, q, q̇] -> vec Bx, z_g = [1, q] -> gx, z_f = [1, q̇] -> fx;
   sigmoid hidden layer of the configured size). The first layer is **fixed** at the
-  controller's seeded initial V0 (:func:`codegen.controllers.nn_initial_state`), not trained;
+  controller's seeded initial V0 (:func:`ospnn.codegen.controllers.nn_initial_state`), not trained;
   the second layer W is the linear least-squares fit (optionally ridge-regularised) to the
   true Mx, Bx, gx, fx over the region's samples. Z stacks every W and V (the controller's
   state layout without ∫e), ZM = ‖Z‖ (Frobenius norm of all weights). The fit's residual ε is
@@ -31,11 +31,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from analysis.evaluate import batch
-from codegen import controllers as ctl
-from codegen.trajectory import circle
+from ospnn.analysis.evaluate import batch
+from ospnn.symbolic.problem import NETWORKS, nn_initial_state, nn_layout
+from ospnn.symbolic.trajectory import circle
 
-NETWORKS = ctl.NETWORKS
 
 
 @dataclass(frozen=True)
@@ -112,8 +111,8 @@ def fit_second_layer(V: np.ndarray, z: np.ndarray, Y: np.ndarray, ridge: float =
 def initial_first_layers(config) -> dict[str, np.ndarray]:
     """The controller's seeded V0 per network, each (l x k)."""
     cfg = config.controllers.nn
-    layout = ctl.nn_layout(6, cfg)
-    s0 = ctl.nn_initial_state(6, cfg)
+    layout = nn_layout(6, cfg)
+    s0 = nn_initial_state(6, cfg)
     return unpack_weights(s0, layout)[1]
 
 
@@ -168,7 +167,7 @@ def run_signals(model, config, scenario, run, ideal: IdealWeights) -> dict[str, 
     if run.s_log is None:
         raise ValueError("the run must be simulated with log_state=True")
     cfg = config.controllers.nn
-    layout = ctl.nn_layout(6, cfg)
+    layout = nn_layout(6, cfg)
     sl = layout.slices()
     t, q = run.t, run.q
     dq = run.dq

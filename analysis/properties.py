@@ -27,7 +27,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from analysis.evaluate import batch
+from ospnn.analysis.evaluate import batch
 
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": 0, "ipopt.max_iter": 200,
                  "ipopt.tol": 1e-10}
@@ -80,7 +80,7 @@ def check_p1(model, region, q: np.ndarray, box_index: np.ndarray, starts: int = 
     Parameters
     ----------
     model : SymbolicModel
-    region : analysis.region.Region
+    region : ospnn.analysis.region.Region
     q : ndarray, shape (N, 6)
         Sampled configurations (rad) and ``box_index`` (N,) their boxes in the region.
     starts : int
@@ -236,7 +236,7 @@ def check_p3(model, region, dq: np.ndarray) -> dict:
 
     The samples are the region's velocities plus, per joint, a sweep through zero (where the
     sign and the Stribeck term change fastest). The three components are recomputed from
-    :class:`~symbolic.description.FrictionParameters` and checked to add up to the model's
+    :class:`~ospnn.symbolic.description.FrictionParameters` and checked to add up to the model's
     ``tau_f`` (``max_model_mismatch``, N m).
     """
     fr = model.description.friction

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from analysis.evaluate import jacobian_singular_values
+from ospnn.analysis.evaluate import jacobian_singular_values
 
 TUBE_MARGIN = 0.1
 VELOCITY_FACTOR = 2.0

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis import linear, lyapunov, properties
-from analysis.region import RegionError, make_region
+from ospnn.analysis import linear, lyapunov, properties
+from ospnn.analysis.region import RegionError, make_region
 
 DEFAULT_SAMPLES = 2000
 DEFAULT_STARTS = 3
@@ -38,10 +38,10 @@ def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMP
 
     Parameters
     ----------
-    config : ospnn.config.Config, optional
+    config : ospnn.core.config.Config, optional
         Default: ``Config()``.
     region : {"default", "box"}
-        The trajectory tube or the joint box (see :mod:`analysis.region`).
+        The trajectory tube or the joint box (see :mod:`ospnn.analysis.region`).
     samples : int
         Seeded samples of the region for the properties (and, unless ``fit_samples``, the fit).
     starts : int
@@ -55,10 +55,10 @@ def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMP
     keep_signals : bool
         Also return the time series (numpy arrays) under ``"_signals"`` (not JSON-ready), for plots.
     """
-    from ospnn.config import Config, with_scenario
-    from sim.compiled import simulate
-    from sim.scenario import make_scenario
-    from symbolic import load_model
+    from ospnn.core.config import Config, with_scenario
+    from ospnn.sim.compiled import simulate
+    from ospnn.sim.scenario import make_scenario
+    from ospnn.symbolic import load_model
 
     config = config or Config()
     if samples < 10:
@@ -76,7 +76,7 @@ def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMP
     }
     props["P4"]["singularity_growth"] = properties.gravity_growth(model, scenario.q0)
 
-    # --- Lyapunov bounds (estimates: see analysis.lyapunov)
+    # --- Lyapunov bounds (estimates: see ospnn.analysis.lyapunov)
     if fit_samples and fit_samples != samples:
         qf, dqf, _ = reg.sample(fit_samples, seed + 1)
     else:
@@ -227,7 +227,7 @@ def write_plots(result: dict, out_dir) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ospnn.cache import write_atomic
+    from ospnn.core.cache import write_atomic
 
     out_dir = Path(out_dir)
     written = []
@@ -297,10 +297,10 @@ def main_verify(args) -> int:
     Prints the table; writes the JSON and the plots. Returns 0 when every property holds,
     1 when one fails (printing which and where), 2 on bad input.
     """
-    from ospnn.cache import write_atomic
-    from ospnn.config import ConfigError, load_config
-    from sim.scenario import ScenarioError
-    from symbolic import ModelError, ModelInputError, SingularPoseError
+    from ospnn.core.cache import write_atomic
+    from ospnn.core.config import ConfigError, load_config
+    from ospnn.sim.scenario import ScenarioError
+    from ospnn.symbolic import ModelError, ModelInputError, SingularPoseError
 
     try:
         config = load_config(getattr(args, "config", None))

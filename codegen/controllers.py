@@ -24,12 +24,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from codegen.trajectory import Circle, circle
-from ospnn.config import InverseDynamicsConfig, NNConfig, PDGravityConfig
-from symbolic.model import SymbolicModel
+from ospnn.symbolic.trajectory import Circle, circle
+from ospnn.core.config import InverseDynamicsConfig, NNConfig, PDGravityConfig
+from ospnn.symbolic.model import SymbolicModel
+from ospnn.symbolic.problem import N_DIAG, NETWORKS, nn_initial_state, nn_layout
 
-N_DIAG = 9
-NETWORKS = ("M", "B", "g", "f")
 
 
 @dataclass(frozen=True)
@@ -83,51 +82,6 @@ def pd_gravity(model: SymbolicModel, traj: Circle, cfg: PDGravityConfig) -> Cont
     k = _tracking(model, q, dq, t, traj)
     tau = k["J"].T @ (ca.DM(cfg.kp) * k["e"] + ca.DM(cfg.kv) * k["e_dot"]) + model.functions["g"](q)
     return ControllerFunction("pdg", _function(q, dq, t, s, tau, s, ca.SX.zeros(N_DIAG)), np.zeros(1))
-
-
-@dataclass(frozen=True)
-class NNLayout:
-    """Where each network's weights sit in the NN controller's state vector s.
-
-    s = [∫e (6), then for each network M, B, g, f: W (k x outputs, column-major), V (l x k)].
-    Network outputs: M̂x and B̂x are 6x6 (36 outputs, index i + 6 j for entry (i, j)),
-    ĝx and f̂x are 6-vectors.
-    """
-
-    hidden: tuple[int, ...]
-    inputs: tuple[int, ...]
-    outputs: tuple[int, ...]
-
-    def slices(self):
-        out, offset = {"eint": slice(0, 6)}, 6
-        for net, k, l, m in zip(NETWORKS, self.hidden, self.inputs, self.outputs):
-            out[f"W_{net}"] = slice(offset, offset + k * m)
-            offset += k * m
-            out[f"V_{net}"] = slice(offset, offset + l * k)
-            offset += l * k
-        out["size"] = offset
-        return out
-
-
-def nn_layout(n: int, cfg: NNConfig) -> NNLayout:
-    # inputs: z_M = [1, q], z_B = [1, q, q̇], z_g = [1, q], z_f = [1, q̇]
-    return NNLayout(
-        hidden=tuple(cfg.hidden),
-        inputs=(1 + n, 1 + 2 * n, 1 + n, 1 + n),
-        outputs=(n * n, n * n, n, n),
-    )
-
-
-def nn_initial_state(n: int, cfg: NNConfig) -> np.ndarray:
-    """s0: zero integral, W = 0, V uniform in [-v_init, v_init] from the seed."""
-    layout = nn_layout(n, cfg)
-    sl = layout.slices()
-    s0 = np.zeros(sl["size"])
-    rng = np.random.default_rng(cfg.seed)
-    for net in NETWORKS:
-        part = sl[f"V_{net}"]
-        s0[part] = rng.uniform(-cfg.v_init, cfg.v_init, part.stop - part.start)
-    return s0
 
 
 def _sigmoid(x):

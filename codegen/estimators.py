@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ospnn.config import ConfigError, SensingConfig
-from symbolic.model import SymbolicModel
+from ospnn.core.config import ConfigError, SensingConfig
+from ospnn.symbolic.model import SymbolicModel
 
 
 @dataclass(frozen=True)

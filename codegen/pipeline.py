@@ -21,8 +21,8 @@ from pathlib import Path
 
 import casadi as ca
 
-from ospnn import progress
-from ospnn.cache import building_entry, cache_root, content_key, verify_manifest, write_manifest
+from ospnn.core import progress
+from ospnn.core.cache import building_entry, cache_root, content_key, verify_manifest, write_manifest
 
 GENERATED = "ospnn_generated"  # ospnn_generated.c / .h
 LIBRARY = "libospnn.so"

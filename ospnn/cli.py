@@ -12,8 +12,8 @@ import sys
 
 
 def _cmd_model(args) -> int:
-    from ospnn.config import load_config
-    from symbolic.summary import model_summary, format_summary
+    from ospnn.core.config import load_config
+    from ospnn.symbolic.summary import model_summary, format_summary
 
     config = load_config(args.config)
     summary = model_summary(robot=args.urdf, config=config)
@@ -25,19 +25,19 @@ def _cmd_model(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from reports import main_report
+    from ospnn.reports import main_report
 
     return main_report(args.config, args.out)
 
 
 def _cmd_verify(args) -> int:
-    from analysis.verify import main_verify
+    from ospnn.analysis.verify import main_verify
 
     return main_verify(args)
 
 
 def _cmd_native(args) -> int:
-    from symbolic import native
+    from ospnn.symbolic import native
 
     binary = native.ensure_built()
     print(binary)
@@ -45,9 +45,9 @@ def _cmd_native(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
-    from ospnn.config import load_config
-    from sim.metrics import PAPER_TABLE1, PAPER_TABLE2, table1_text
-    from sim.study import REALTIME_ESTIMATORS, run_realtime, run_study
+    from ospnn.core.config import load_config
+    from ospnn.sim.metrics import PAPER_TABLE1, PAPER_TABLE2, table1_text
+    from ospnn.sim.study import REALTIME_ESTIMATORS, run_realtime, run_study
 
     overrides = {"sensing": {"estimator": args.estimator}} if args.estimator not in (None, "all") else None
     config = load_config(args.config, overrides)
@@ -73,8 +73,8 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from ospnn.config import load_config
-    from sim.bench import format_bench, run_bench
+    from ospnn.core.config import load_config
+    from ospnn.sim.bench import format_bench, run_bench
 
     result = run_bench(load_config(args.config))
     print(json.dumps(result, indent=2) if args.json else format_bench(result))
@@ -130,11 +130,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ospnn.config import ConfigError
-    from symbolic import ModelError, ModelInputError, SingularPoseError
-    from symbolic.native import NativeBuildError
-    from sim.scenario import ScenarioError
-    from codegen.pipeline import CodegenError
+    from ospnn.core.config import ConfigError
+    from ospnn.symbolic import ModelError, ModelInputError, SingularPoseError
+    from ospnn.symbolic.native import NativeBuildError
+    from ospnn.sim.scenario import ScenarioError
+    from ospnn.codegen.pipeline import CodegenError
 
     args = build_parser().parse_args(argv)
     try:

@@ -1,6 +1,9 @@
-"""The PDF report (``ospnn report``): see :mod:`reports.build`."""
+"""The PDF report (``ospnn report``): see :mod:`ospnn.reports.build`."""
 
-from reports.build import DEFAULT_OUT, build_report, main_report
-from reports.inputs import AUTO
+if __name__ != "ospnn.reports":  # the repository root on sys.path would load this folder twice
+    raise ImportError(f"import ospnn.reports, not {__name__}: the folder reports/ installs as ospnn.reports")
+
+from ospnn.reports.build import DEFAULT_OUT, build_report, main_report
+from ospnn.reports.inputs import AUTO
 
 __all__ = ["AUTO", "DEFAULT_OUT", "build_report", "main_report"]

@@ -1,9 +1,9 @@
 """``ospnn report``: run (or reuse) everything the report needs and write one PDF.
 
 Inputs, in order: the model summary, the cross-checks against Pinocchio's numerics, the
-property verification (``analysis.verify.run_verify``, optional), the simulation study
-(``sim.study.run_study``), the real-time emulation (``sim.study.run_realtime``, optional) and
-the benchmark (``sim.bench.run_bench``). Optional inputs that are missing or fail make their
+property verification (``ospnn.analysis.verify.run_verify``, optional), the simulation study
+(``ospnn.sim.study.run_study``), the real-time emulation (``ospnn.sim.study.run_realtime``, optional) and
+the benchmark (``ospnn.sim.bench.run_bench``). Optional inputs that are missing or fail make their
 section say "Not available: <reason>"; everything else failing is an error.
 
 Beside ``<name>.pdf`` the build writes ``<name>.config.toml`` (the full resolved
@@ -25,10 +25,10 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ospnn import progress
-from ospnn.cache import write_atomic
-from ospnn.config import Config, load_config, with_scenario
-from reports.inputs import AUTO, REPO_ROOT, Optional_, config_toml, crosscheck, resolve, versions
+from ospnn.core import progress
+from ospnn.core.cache import write_atomic
+from ospnn.core.config import Config, load_config, with_scenario
+from ospnn.reports.inputs import AUTO, REPO_ROOT, Optional_, config_toml, crosscheck, resolve, versions
 
 DEFAULT_OUT = REPO_ROOT / "reports" / "out" / "ospnn-report.pdf"
 TITLE = "Operational-space NN adaptive motion control of the PUMA 560: ospnn report"
@@ -106,7 +106,7 @@ def _load_runs(folder: Path, value: dict) -> dict:
 
 
 def _diffs(config: Config) -> list[tuple[str, str]]:
-    from reports.sections import flatten, fmt
+    from ospnn.reports.sections import flatten, fmt
 
     ours = dict(flatten(config.to_dict()))
     default = dict(flatten(Config().to_dict()))
@@ -132,10 +132,10 @@ def _strip(value):
 
 def collect(config: Config, out_pdf: Path, *, bench_seconds, bench_repeats, bench, study, analysis, realtime,
             crosscheck_states, controllers) -> ReportInputs:
-    from sim.bench import run_bench
-    from sim.study import run_study
-    from symbolic.model import load_model
-    from symbolic.summary import model_summary
+    from ospnn.sim.bench import run_bench
+    from ospnn.sim.study import run_study
+    from ospnn.symbolic.model import load_model
+    from ospnn.symbolic.summary import model_summary
 
     paths = output_paths(out_pdf)
     timings: dict[str, float] = {}
@@ -151,7 +151,7 @@ def collect(config: Config, out_pdf: Path, *, bench_seconds, bench_repeats, benc
     model = load_model(config=config)
     checks = timed(f"cross-checks against Pinocchio ({crosscheck_states} states)",
                    lambda: crosscheck(model, crosscheck_states))
-    ana = resolve(analysis, "analysis.verify", "run_verify", lambda fn: _call_verify(fn, config),
+    ana = resolve(analysis, "ospnn.analysis.verify", "run_verify", lambda fn: _call_verify(fn, config),
                   "property verification")
     if ana.seconds is not None:
         timings["property verification"] = ana.seconds
@@ -167,7 +167,7 @@ def collect(config: Config, out_pdf: Path, *, bench_seconds, bench_repeats, benc
     # then the observer scenario with the NN gains it allows
     realtime_config = with_scenario(config, "realtime")
     observer = {OBSERVER_LABEL: with_scenario(config, "realtime-observer")}
-    rt = resolve(realtime, "sim.study", "run_realtime",
+    rt = resolve(realtime, "ospnn.sim.study", "run_realtime",
                  lambda fn: _call_realtime(fn, realtime_config, paths["realtime"], observer),
                  "real-time emulation")
     if rt.seconds is not None:
@@ -196,8 +196,8 @@ def collect(config: Config, out_pdf: Path, *, bench_seconds, bench_repeats, benc
 
 def write_report(inp: ReportInputs) -> Path:
     """Write the configuration, the data and the PDF (each atomically)."""
-    from reports import pdf
-    from reports.sections import story
+    from ospnn.reports import pdf
+    from ospnn.reports.sections import story
 
     paths = inp.paths
     write_atomic(paths["config"], config_toml(inp.config))
@@ -229,8 +229,8 @@ def _build(config: Config | None = None, out_pdf: str | Path = DEFAULT_OUT, *,
            bench_seconds: tuple[float, float] | None = None, bench_repeats: int = 3, bench: dict | None = None,
            study: tuple[dict, dict] | None = None, analysis=AUTO, realtime=AUTO, crosscheck_states: int = 50,
            controllers=None) -> tuple[Path, ReportInputs]:
-    from sim.bench import COMPILED_SECONDS, REFERENCE_SECONDS
-    from sim.compiled import CONTROLLERS
+    from ospnn.sim.bench import COMPILED_SECONDS, REFERENCE_SECONDS
+    from ospnn.symbolic.problem import CONTROLLERS
 
     config = config if config is not None else Config()
     start = time.perf_counter()
@@ -252,10 +252,10 @@ def build_report(config: Config | None = None, out_pdf: str | Path = DEFAULT_OUT
     """Build the report PDF; return its path.
 
     ``config``: the configuration (default: the defaults). ``bench_seconds``: (compiled, Python
-    reference) simulated seconds of the benchmark (default ``sim.bench``'s), ``bench_repeats`` its
+    reference) simulated seconds of the benchmark (default ``ospnn.sim.bench``'s), ``bench_repeats`` its
     repeats; ``bench`` / ``study``: precomputed results (``run_bench``'s dict, ``run_study``'s
     (summary, runs)) to reuse instead of running. ``analysis`` / ``realtime``: ``AUTO`` (import
-    ``analysis.verify.run_verify`` / ``sim.study.run_realtime`` if present and run them), a
+    ``ospnn.analysis.verify.run_verify`` / ``ospnn.sim.study.run_realtime`` if present and run them), a
     callable taking the configuration, the result dict itself, or ``None`` (not requested); a
     missing or failing input makes its section say so. ``crosscheck_states``: random states of
     the Pinocchio cross-check. ``controllers``: which controllers the study runs (default all).
@@ -270,9 +270,9 @@ def main_report(config_path: str | None = None, out: str | None = None) -> int:
 
     Exit status 0 when written, 1 when written but a simulation run diverged, 2 on bad input.
     """
-    from ospnn.config import ConfigError
-    from sim.scenario import ScenarioError
-    from symbolic import ModelError, ModelInputError, SingularPoseError
+    from ospnn.core.config import ConfigError
+    from ospnn.sim.scenario import ScenarioError
+    from ospnn.symbolic import ModelError, ModelInputError, SingularPoseError
 
     try:
         config = load_config(config_path)
@@ -293,7 +293,7 @@ def main_report(config_path: str | None = None, out: str | None = None) -> int:
 if __name__ == "__main__":
     import argparse
 
-    parser = argparse.ArgumentParser(prog="python -m reports.build", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m ospnn.reports.build", description=__doc__.splitlines()[0])
     parser.add_argument("--config", default=None, help="TOML configuration file")
     parser.add_argument("--out", default=None, help=f"output PDF (default {DEFAULT_OUT})")
     args = parser.parse_args()

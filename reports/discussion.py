@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from sim.metrics import AXES, CONTROLLER_NAMES
+from ospnn.sim.metrics import AXES
+from ospnn.symbolic.problem import CONTROLLER_NAMES, CONTROLLERS
 
 
 def _name(c: str) -> str:

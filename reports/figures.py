@@ -10,8 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from reports.pdf import FIGURE_WIDTH_IN  # noqa: E402
-from sim.metrics import CONTROLLER_NAMES  # noqa: E402
+from ospnn.reports.pdf import FIGURE_WIDTH_IN  # noqa: E402
+from ospnn.symbolic.problem import CONTROLLER_NAMES, CONTROLLERS
 
 AXIS_LABELS = ("X error", "Y error", "Z error")
 NETS = ("M", "B", "g", "f")

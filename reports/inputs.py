@@ -15,7 +15,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ospnn.config import Config
+from ospnn.core.config import Config
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -235,7 +235,7 @@ def resolve(spec, module: str, attribute: str, call: Callable[[Callable], Any], 
     """
     import time
 
-    from ospnn import progress
+    from ospnn.core import progress
 
     if spec is None:
         return Optional_(reason=f"{label} was not requested for this report")

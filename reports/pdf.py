@@ -35,7 +35,7 @@ from reportlab.platypus import (  # noqa: E402
 )
 from reportlab.platypus.tableofcontents import TableOfContents  # noqa: E402
 
-from ospnn.cache import write_atomic  # noqa: E402
+from ospnn.core.cache import write_atomic  # noqa: E402
 
 PAGE = A4
 MARGIN = 2.0 * cm

@@ -9,12 +9,13 @@ import numpy as np
 from reportlab.lib.units import cm
 from reportlab.platypus import KeepTogether, PageBreak
 
-from reports import figures as rfig
-from reports.discussion import discussion
-from reports.pdf import (
+from ospnn.reports import figures as rfig
+from ospnn.symbolic.problem import CONTROLLER_NAMES, CONTROLLERS
+from ospnn.reports.discussion import discussion
+from ospnn.reports.pdf import (
     TEXT_WIDTH, FigureStore, _escape, bullet, contents, figure_block, not_available, para, plain, spacer, table,
 )
-from sim.metrics import AXES, CONTROLLER_NAMES, PAPER_TABLE1, PAPER_TABLE2
+from ospnn.sim.metrics import AXES, PAPER_TABLE1, PAPER_TABLE2
 
 ORDER = ("id", "pdg", "nn")
 
@@ -148,7 +149,7 @@ def model_section(inp) -> list:
                      f"nq = nv = {s['nv']}. Dynamics are Pinocchio's own algorithms evaluated on CasADi SX symbols."))
     out.append(para("2.1 Parameters", "H2"))
     if s["robot"] == "puma560":
-        from symbolic.robots.make_puma560_urdf import DH, DRIVES, LINKS
+        from ospnn.symbolic.robots.make_puma560_urdf import DH, DRIVES, LINKS
 
         out.append(plain("Kinematics, standard DH (Corke & Armstrong-Hélouvry 1994), "
                          "T = Rz(q) Tz(d) Tx(a) Rx(α); the 0.67183 m pedestal is in d₁."))

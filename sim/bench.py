@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import dataclasses
 
-from ospnn import progress
-from ospnn.config import Config
-from sim.compiled import CONTROLLERS, build_loop, run_loop
-from sim.reference import reference_run
-from sim.scenario import make_scenario
-from symbolic.model import load_model
+from ospnn.core import progress
+from ospnn.core.config import Config
+from ospnn.sim.compiled import build_loop, run_loop
+from ospnn.sim.reference import reference_run
+from ospnn.sim.scenario import make_scenario
+from ospnn.symbolic.model import load_model
+from ospnn.symbolic.problem import CONTROLLERS
 
 COMPILED_SECONDS = 10.0  # simulated seconds per compiled measurement
 REFERENCE_SECONDS = 0.5  # simulated seconds per Python reference measurement

@@ -13,16 +13,16 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen import controllers as ctl
-from codegen.estimators import estimator_function, quantisation_resolution
-from codegen.pipeline import BuiltLibrary, build_library, load_library
-from ospnn import progress
-from ospnn.config import Config
-from sim.scenario import Scenario
-from symbolic.model import SymbolicModel
+from ospnn.codegen import controllers as ctl
+from ospnn.codegen.estimators import estimator_function, quantisation_resolution
+from ospnn.codegen.pipeline import BuiltLibrary, build_library, load_library
+from ospnn.core import progress
+from ospnn.core.config import Config
+from ospnn.sim.scenario import Scenario
+from ospnn.symbolic.problem import N_DIAG
+from ospnn.symbolic.model import SymbolicModel
 
 LOOP_SOURCE = Path(__file__).with_name("loop.c")
-CONTROLLERS = ("id", "pdg", "nn")
 STATUS = {0: "completed", 1: "non-finite value", 2: "joint-limit excursion", 3: "torque blow-up", 4: "out of memory"}
 
 
@@ -82,7 +82,7 @@ def split_log(rows: np.ndarray, n: int) -> dict[str, np.ndarray]:
     c = 0
     out = {}
     for name, width in (("t", 1), ("q", n), ("dq", n), ("dq_hat", n), ("x", 3), ("xd", 3), ("e", 6), ("tau", n),
-                        ("diag", ctl.N_DIAG)):
+                        ("diag", N_DIAG)):
         out[name] = rows[:, c] if width == 1 else rows[:, c:c + width]
         c += width
     return out
@@ -132,7 +132,7 @@ def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, 
     s0 = np.ascontiguousarray(loop.s0 if s0 is None else s0, dtype=float)
     n_steps = int(round(duration * sim.control_rate))
     max_rows = n_steps // sim.log_decimation + 1
-    width = 1 + 3 * n + 12 + n + ctl.N_DIAG
+    width = 1 + 3 * n + 12 + n + N_DIAG
     log = np.zeros((max_rows, width))
     s_final = np.zeros_like(s0)
     s_log = np.zeros((max_rows, s0.size)) if log_state else None
@@ -142,7 +142,7 @@ def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, 
     resolution = np.ascontiguousarray(loop.resolution, dtype=float)
     se0 = np.ascontiguousarray(loop.se0, dtype=float)
     params = _Params(
-        n_steps, sim.substeps, sim.log_decimation, n, s0.size, se0.size, ctl.N_DIAG, 1.0 / sim.control_rate,
+        n_steps, sim.substeps, sim.log_decimation, n, s0.size, se0.size, N_DIAG, 1.0 / sim.control_rate,
         _ptr(lo), _ptr(hi), sim.joint_limit_margin, int(sim.stop_at_joint_limits),
         _ptr(tau_limit) if tau_limit is not None else None, sim.blowup_torque,
         _ptr(resolution) if np.any(resolution > 0) else None, sensing.noise_std, sensing.noise_seed,

@@ -10,8 +10,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from sim.compiled import RunResult  # noqa: E402
-from sim.metrics import CONTROLLER_NAMES  # noqa: E402
+from ospnn.sim.compiled import RunResult  # noqa: E402
+from ospnn.symbolic.problem import CONTROLLER_NAMES, CONTROLLERS
 
 
 def error_figure(runs: dict[str, RunResult]):

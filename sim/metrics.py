@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.compiled import RunResult
+from ospnn.sim.compiled import RunResult
+from ospnn.symbolic.problem import CONTROLLER_NAMES, CONTROLLERS, DIAGNOSTICS, diag_index
 
 AXES = ("x", "y", "z")
 # The paper's Table 1 (simulation) and Table 2 (real time): maximum position error (mm).
@@ -18,7 +19,6 @@ PAPER_TABLE2 = {
     "pdg": {"x": 12.5, "y": 20.0, "z": 7.0},
     "nn": {"x": 10.0, "y": 17.0, "z": 7.5},
 }
-CONTROLLER_NAMES = {"id": "inverse dynamics", "pdg": "PD + gravity", "nn": "NN controller"}
 
 
 def _per_axis(values: np.ndarray) -> dict[str, float]:
@@ -45,16 +45,13 @@ def run_metrics(run: RunResult, period: float) -> dict:
         "wall_s": run.wall_s,
     }
     if run.controller == "nn":
-        out["final_weight_norms"] = {
-            f"{kind}_{net}": float(run.diag[-1, i + 4 * j])
-            for j, kind in enumerate(("W", "V")) for i, net in enumerate(("M", "B", "g", "f"))
-        }
+        out["final_weight_norms"] = {name: float(run.diag[-1, diag_index(name)]) for name in DIAGNOSTICS[:-1]}
     return out
 
 
 def table1_text(controllers: dict, paper: dict = PAPER_TABLE1, title: str = "Table 1 analogue") -> str:
     """Our maximum position errors beside the paper's, per axis (whole run and steady state)."""
-    ids = [c for c in ("id", "pdg", "nn") if c in controllers]
+    ids = [c for c in CONTROLLERS if c in controllers]
     lines = [f"{title}: maximum position error (mm), ours (whole run / last period) vs paper"]
     header = f"{'axis':<6}" + "".join(f"{CONTROLLER_NAMES[c]:>30}" for c in ids)
     lines.append(header)

@@ -12,16 +12,16 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from codegen.controllers import NETWORKS, nn_initial_state, nn_layout
-from codegen.trajectory import circle
-from ospnn.config import Config
-from sim.compiled import STATUS, RunResult, split_log
-from sim.scenario import Scenario
-from symbolic.description import FrictionParameters, RobotDescription
+from ospnn.symbolic.trajectory import circle
+from ospnn.core.config import Config
+from ospnn.sim.compiled import STATUS, RunResult, split_log
+from ospnn.sim.scenario import Scenario
+from ospnn.symbolic.description import FrictionParameters, RobotDescription
+from ospnn.symbolic.problem import N_DIAG, NETWORKS, nn_initial_state, nn_layout
 
 
 def friction_numpy(dq: np.ndarray, p: FrictionParameters) -> np.ndarray:
-    """Eq. (6) per joint (N m), same conventions as :mod:`symbolic.friction`."""
+    """Eq. (6) per joint (N m), same conventions as :mod:`ospnn.symbolic.friction`."""
     if not p.enabled:
         return np.zeros_like(dq)
     s = np.tanh(dq / p.sign_smoothing_velocity) if p.sign_smoothing_velocity > 0 else np.sign(dq)
@@ -88,7 +88,7 @@ def _controller(name: str, robot: _Robot, scenario: Scenario, config: Config):
         return e, xdot_d - xdot, xdot, xdot_d, xddot_d, J
 
     if name == "zero":
-        return (lambda q, dq, t, s: (np.zeros(len(q)), s, np.zeros(9))), np.zeros(1)
+        return (lambda q, dq, t, s: (np.zeros(len(q)), s, np.zeros(N_DIAG))), np.zeros(1)
     if name == "id":
         kp, kv = np.array(cc.id.kp), np.array(cc.id.kv)
 
@@ -96,7 +96,7 @@ def _controller(name: str, robot: _Robot, scenario: Scenario, config: Config):
             e, e_dot, xdot, _, xddot_d, J = tracking(q, dq, t)
             Mx, Bx, gx = robot.operational(q, dq, J)
             F = Mx @ (xddot_d + kv * e_dot + kp * e) + Bx @ xdot + gx
-            return J.T @ F, s, np.zeros(9)
+            return J.T @ F, s, np.zeros(N_DIAG)
 
         return ctrl, np.zeros(1)
     if name == "pdg":
@@ -104,7 +104,7 @@ def _controller(name: str, robot: _Robot, scenario: Scenario, config: Config):
 
         def ctrl(q, dq, t, s):
             e, e_dot, _, _, _, J = tracking(q, dq, t)
-            return J.T @ (kp * e + kv * e_dot) + robot.gravity(q), s, np.zeros(9)
+            return J.T @ (kp * e + kv * e_dot) + robot.gravity(q), s, np.zeros(N_DIAG)
 
         return ctrl, np.zeros(1)
     if name == "nn":

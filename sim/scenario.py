@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codegen.trajectory import PLANE_AXES, Circle, circle
-from ospnn.config import Config
-from symbolic.model import SymbolicModel
+from ospnn.symbolic.trajectory import PLANE_AXES, Circle, circle
+from ospnn.core.config import Config
+from ospnn.symbolic.model import SymbolicModel
 
 
 class ScenarioError(ValueError):

@@ -9,14 +9,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ospnn import progress
-from ospnn.cache import write_atomic
-from ospnn.config import Config
-from sim import figures
-from sim.compiled import CONTROLLERS, RunResult, simulate
-from sim.metrics import PAPER_TABLE1, PAPER_TABLE2, run_metrics
-from sim.scenario import make_scenario
-from symbolic.model import load_model
+from ospnn.core import progress
+from ospnn.core.cache import write_atomic
+from ospnn.core.config import Config
+from ospnn.sim import figures
+from ospnn.sim.compiled import RunResult, simulate
+from ospnn.sim.metrics import PAPER_TABLE1, PAPER_TABLE2, run_metrics
+from ospnn.sim.scenario import make_scenario
+from ospnn.symbolic.model import load_model
+from ospnn.symbolic.problem import CONTROLLERS
 
 REALTIME_ESTIMATORS = ("diff-lpf", "kalman", "model-observer")
 
@@ -25,7 +26,7 @@ def run_study(config: Config, controllers=CONTROLLERS, out_dir: Path | None = No
     """Simulate ``controllers`` on the configured circle; write outputs to ``out_dir`` if given.
 
     Returns (summary, runs). ``summary`` is what ``summary.json`` holds: per controller under
-    ``controllers.<id>`` the error figures of :func:`sim.metrics.run_metrics`, plus the
+    ``controllers.<id>`` the error figures of :func:`ospnn.sim.metrics.run_metrics`, plus the
     scenario, the paper's Table 1 and the resolved configuration.
     """
     t_start = time.perf_counter()

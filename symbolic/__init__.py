@@ -6,8 +6,11 @@
 (6, 6)
 """
 
-from symbolic.description import ModelError, RobotDescription, load_description
-from symbolic.model import ModelInputError, SingularPoseError, SymbolicModel, load_model
+if __name__ != "ospnn.symbolic":  # the repository root on sys.path would load this folder twice
+    raise ImportError(f"import ospnn.symbolic, not {__name__}: the folder symbolic/ installs as ospnn.symbolic")
+
+from ospnn.symbolic.description import ModelError, RobotDescription, load_description
+from ospnn.symbolic.model import ModelInputError, SingularPoseError, SymbolicModel, load_model
 
 __all__ = [
     "ModelError",

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ospnn.config import FrictionConfig
+from ospnn.core.config import FrictionConfig
 
 ROBOTS_DIR = Path(__file__).parent / "robots"
 SHIPPED_ROBOTS = {"puma560": ROBOTS_DIR / "puma560.urdf"}

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from symbolic.description import FrictionParameters
+from ospnn.symbolic.description import FrictionParameters
 
 
 def smooth_sign(v: ca.SX, smoothing_velocity: float) -> ca.SX:

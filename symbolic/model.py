@@ -1,6 +1,6 @@
 """The symbolic robot model: Pinocchio's algorithms on CasADi SX, cached, with numpy accessors.
 
-``load_model`` runs the pipeline URDF -> :class:`~symbolic.description.RobotDescription` ->
+``load_model`` runs the pipeline URDF -> :class:`~ospnn.symbolic.description.RobotDescription` ->
 native ``ospnn-derive`` (Pinocchio on SX, cached by content) -> friction and operational-space
 expressions -> :class:`SymbolicModel`, whose methods return numpy arrays and whose
 ``functions`` mapping holds the CasADi Functions for code generation.
@@ -17,13 +17,13 @@ from typing import Mapping
 import casadi as ca
 import numpy as np
 
-from ospnn import progress
-from ospnn.cache import building_entry, cache_root, content_key, verify_manifest, write_manifest
-from ospnn.config import Config, ModelConfig
-from symbolic import native
-from symbolic.description import RobotDescription, load_description
-from symbolic.friction import friction_expression
-from symbolic.operational import operational_terms, pose_error
+from ospnn.core import progress
+from ospnn.core.cache import building_entry, cache_root, content_key, verify_manifest, write_manifest
+from ospnn.core.config import Config, ModelConfig
+from ospnn.symbolic import native
+from ospnn.symbolic.description import RobotDescription, load_description
+from ospnn.symbolic.friction import friction_expression
+from ospnn.symbolic.operational import operational_terms, pose_error
 
 DERIVED_BY_NATIVE = ("M", "C", "g", "rnea", "aba", "fk", "J", "Jdot")
 DERIVATION_VERSION = 1  # bump when the meaning of a cached entry changes

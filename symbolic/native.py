@@ -22,8 +22,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ospnn import progress
-from ospnn.cache import building_entry, cache_root, content_key, verify_manifest, write_manifest
+from ospnn.core import progress
+from ospnn.core.cache import building_entry, cache_root, content_key, verify_manifest, write_manifest
 
 SOURCE_DIR = Path(__file__).parent / "native"
 TRANSLATION_UNITS = (

@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 import time
 
-from ospnn.config import Config
-from symbolic import native
-from symbolic.model import load_model
+from ospnn.core.config import Config
+from ospnn.symbolic import native
+from ospnn.symbolic.model import load_model
 
 
 def model_summary(robot=None, config: Config | None = None) -> dict:

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from symbolic import load_model
+from ospnn.symbolic import load_model
 
 QZ = np.zeros(6)
 QN = np.array([0.0, np.pi / 4, -np.pi, 0.0, np.pi / 4, 0.0])

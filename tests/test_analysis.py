@@ -10,16 +10,16 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from analysis import linear, lyapunov, properties
-from analysis.region import box_region, make_region
-from analysis.verify import main_verify, run_verify, to_json, write_plots
-from codegen import controllers as ctl
-from ospnn.config import Config
+from ospnn.analysis import linear, lyapunov, properties
+from ospnn.analysis.region import box_region, make_region
+from ospnn.analysis.verify import main_verify, run_verify, to_json, write_plots
+from ospnn.symbolic import problem
+from ospnn.core.config import Config
 
 
 @pytest.fixture(scope="module")
 def setup(puma):
-    from sim.scenario import make_scenario
+    from ospnn.sim.scenario import make_scenario
 
     config = Config()
     return config, puma, make_scenario(puma, config)
@@ -93,17 +93,17 @@ def test_fit_recovers_a_networks_own_weights(setup):
     V0 = lyapunov.initial_first_layers(config)
     rng = np.random.default_rng(7)
     W_true = {n: rng.normal(size=(config.controllers.nn.hidden[i], m))
-              for i, (n, m) in enumerate(zip(ctl.NETWORKS, (36, 36, 6, 6)))}
-    targets = {n: lyapunov.sigmoid(lyapunov.network_input(n, q, dq) @ V0[n]) @ W_true[n] for n in ctl.NETWORKS}
+              for i, (n, m) in enumerate(zip(problem.NETWORKS, (36, 36, 6, 6)))}
+    targets = {n: lyapunov.sigmoid(lyapunov.network_input(n, q, dq) @ V0[n]) @ W_true[n] for n in problem.NETWORKS}
     ideal = lyapunov.fit_ideal_weights(model, config, q, dq, V=V0, targets=targets)
-    for n in ctl.NETWORKS:
+    for n in problem.NETWORKS:
         np.testing.assert_allclose(ideal.W[n], W_true[n], rtol=1e-5, atol=1e-6)
         assert ideal.residuals[n]["relative_rms"] < 1e-8
-    zm = math.sqrt(sum(np.sum(W_true[n] ** 2) + np.sum(V0[n] ** 2) for n in ctl.NETWORKS))
+    zm = math.sqrt(sum(np.sum(W_true[n] ** 2) + np.sum(V0[n] ** 2) for n in problem.NETWORKS))
     assert ideal.ZM == pytest.approx(zm, rel=1e-6)
     # the weights sit in the controller's state layout: pack/unpack round trip with s0
-    layout = ctl.nn_layout(6, config.controllers.nn)
-    s0 = ctl.nn_initial_state(6, config.controllers.nn)
+    layout = problem.nn_layout(6, config.controllers.nn)
+    s0 = problem.nn_initial_state(6, config.controllers.nn)
     W, V = lyapunov.unpack_weights(s0, layout)
     packed = lyapunov.pack_weights(W, V, layout)
     np.testing.assert_array_equal(packed[6:], s0[6:])

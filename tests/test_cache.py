@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from conftest import QN
-from ospnn.cache import cache_root
-from symbolic import load_model, native
+from ospnn.core.cache import cache_root
+from ospnn.symbolic import load_model, native
 
 
 @pytest.fixture
@@ -64,7 +64,7 @@ def test_native_component_reports_the_installed_versions():
 
 
 def test_native_component_rejects_an_unknown_frame(tmp_path):
-    from symbolic.description import SHIPPED_ROBOTS
+    from ospnn.symbolic.description import SHIPPED_ROBOTS
 
     with pytest.raises(native.NativeBuildError, match="no frame named 'nope'"):
         native.run_derive(SHIPPED_ROBOTS["puma560"], "nope", [0.0] * 6, tmp_path)

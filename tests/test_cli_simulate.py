@@ -43,11 +43,11 @@ def test_simulate_bad_config_exits_2(tmp_path, capsys):
 
 
 def test_bench_json(capsys, monkeypatch):
-    import sim.bench as bench
+    import ospnn.sim.bench as bench
 
     monkeypatch.setattr(bench, "COMPILED_SECONDS", 1.0)
     monkeypatch.setattr(bench, "REFERENCE_SECONDS", 0.05)
-    result = bench.run_bench(__import__("ospnn.config", fromlist=["Config"]).Config(), 1.0, 0.05, repeats=1)
+    result = bench.run_bench(__import__("ospnn.core.config", fromlist=["Config"]).Config(), 1.0, 0.05, repeats=1)
     assert result["plant_rk4_step_us"] > 0
     for c in ("id", "pdg", "nn"):
         m = result["controllers"][c]

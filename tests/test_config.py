@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from ospnn.config import Config, ConfigError, config_from_dict, load_config
+from ospnn.core.config import Config, ConfigError, config_from_dict, load_config
 
 
 def test_defaults_round_trip():

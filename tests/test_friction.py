@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ospnn.config import Config, FrictionConfig
-from symbolic import load_model
+from ospnn.core.config import Config, FrictionConfig
+from ospnn.symbolic import load_model
 
 G = np.array([-62.6111, 107.815, -53.7063, 76.0364, 71.923, 76.686])
 B = np.array([1.48e-3, 0.817e-3, 1.38e-3, 71.2e-6, 82.6e-6, 36.7e-6])

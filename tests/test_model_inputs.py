@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from conftest import QN
-from symbolic import ModelError, ModelInputError, SingularPoseError, load_model
-from symbolic.robots import make_puma560_urdf
+from ospnn.symbolic import ModelError, ModelInputError, SingularPoseError, load_model
+from ospnn.symbolic.robots import make_puma560_urdf
 
 
 def test_shipped_urdf_is_the_generators_output():

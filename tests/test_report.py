@@ -9,12 +9,12 @@ import re
 import pytest
 from pypdf import PdfReader
 
-from ospnn.config import Config, load_config
-from reports import AUTO, build_report, main_report
-from reports.build import _build, output_paths
-from reports.discussion import discussion
-from reports.inputs import config_toml, resolve
-from sim.metrics import AXES, PAPER_TABLE1, PAPER_TABLE2
+from ospnn.core.config import Config, load_config
+from ospnn.reports import AUTO, build_report, main_report
+from ospnn.reports.build import _build, output_paths
+from ospnn.reports.discussion import discussion
+from ospnn.reports.inputs import config_toml, resolve
+from ospnn.sim.metrics import AXES, PAPER_TABLE1, PAPER_TABLE2
 
 FAST = {"trajectory": {"duration": 3.0, "nn_duration": 6.0}}
 BENCH = (0.3, 0.02)  # simulated seconds: compiled loop, Python reference
@@ -154,7 +154,7 @@ def test_provided_inputs_are_rendered(built, tmp_path):
 def test_optional_input_guard(monkeypatch):
     got = resolve(AUTO, "analysis.no_such_module", "run_verify", lambda fn: fn(None), "x")
     assert not got.available and "cannot be imported" in got.reason
-    got = resolve(AUTO, "ospnn.config", "no_such_function", lambda fn: fn(None), "x")
+    got = resolve(AUTO, "ospnn.core.config", "no_such_function", lambda fn: fn(None), "x")
     assert not got.available and "has no no_such_function()" in got.reason
     got = resolve(lambda c: 42, "m", "f", lambda fn: fn(None), "x")
     assert not got.available and "returned int" in got.reason
@@ -167,7 +167,7 @@ def test_config_toml_round_trips():
     path_text = config_toml(config)
     import tomllib
 
-    from ospnn.config import config_from_dict
+    from ospnn.core.config import config_from_dict
     assert config_from_dict(tomllib.loads(path_text)).digest() == config.digest()
     assert config.digest() in path_text
 
@@ -200,7 +200,7 @@ def test_main_report_refuses_a_bad_configuration(tmp_path, capsys):
 
 
 def test_default_output_is_git_ignored():
-    from reports import DEFAULT_OUT
+    from ospnn.reports import DEFAULT_OUT
 
     assert DEFAULT_OUT.parent.name == "out" and DEFAULT_OUT.parent.parent.name == "reports"
     assert "reports/out/" in (DEFAULT_OUT.parents[2] / ".gitignore").read_text()

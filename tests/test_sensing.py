@@ -10,12 +10,12 @@ import control
 import numpy as np
 import pytest
 
-from codegen.estimators import butterworth_lowpass, estimator_function, quantisation_resolution
+from ospnn.codegen.estimators import butterworth_lowpass, estimator_function, quantisation_resolution
 from ospnn.cli import main
-from ospnn.config import ConfigError, SCENARIOS_DIR, config_from_dict, load_config
-from sim.compiled import build_loop, run_loop
-from sim.scenario import make_scenario
-from symbolic import load_model
+from ospnn.core.config import ConfigError, SCENARIOS_DIR, config_from_dict, load_config
+from ospnn.sim.compiled import build_loop, run_loop
+from ospnn.sim.scenario import make_scenario
+from ospnn.symbolic import load_model
 
 
 @pytest.fixture(scope="module")
@@ -167,7 +167,7 @@ def test_simulate_realtime_cli(tmp_path, capsys):
 
 
 def test_with_scenario_lays_realtime_over_a_configuration():
-    from ospnn.config import with_scenario
+    from ospnn.core.config import with_scenario
 
     base = config_from_dict({"trajectory": {"radius": 0.08}})
     rt = with_scenario(base, "realtime")

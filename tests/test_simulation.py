@@ -7,12 +7,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from codegen.controllers import controller_function, plant_step
-from ospnn.config import Config, config_from_dict
-from sim.compiled import build_loop, run_loop, simulate
-from sim.reference import reference_run
-from sim.scenario import ScenarioError, make_scenario
-from symbolic import load_model
+from ospnn.codegen.controllers import controller_function, plant_step
+from ospnn.core.config import Config, config_from_dict
+from ospnn.sim.compiled import build_loop, run_loop, simulate
+from ospnn.sim.reference import reference_run
+from ospnn.sim.scenario import ScenarioError, make_scenario
+from ospnn.symbolic import load_model
 
 NO_FRICTION = {"friction": {"enabled": False}}
 

@@ -1,6 +1,6 @@
 """Write ``puma560.urdf`` from the published standard-DH table (Corke & Armstrong-Helouvry 1994).
 
-Run ``python -m symbolic.robots.make_puma560_urdf`` to regenerate; the test suite checks the
+Run ``python -m ospnn.symbolic.robots.make_puma560_urdf`` to regenerate; the test suite checks the
 shipped file equals this script's output, so the derivation below is the reviewable source.
 
 Standard DH: T_{i-1,i} = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i). URDF puts a joint's fixed
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from symbolic.description import OSPNN_NAMESPACE
+from ospnn.symbolic.description import OSPNN_NAMESPACE
 
 # joint: d (m), a (m), alpha (rad), q min (deg), q max (deg)
 DH = [

@@ -322,7 +322,7 @@ SCENARIOS_DIR = Path(__file__).parent / "scenarios"
 
 
 def scenario_names() -> list[str]:
-    """Names of the shipped configurations (``ospnn/scenarios/<name>.toml``)."""
+    """Names of the shipped configurations (``ospnn/core/scenarios/<name>.toml``)."""
     return sorted(p.stem for p in SCENARIOS_DIR.glob("*.toml"))
 
 

@@ -1,0 +1,1 @@
+"""Foundations every layer uses: configuration, the content-keyed cache, progress, errors."""
