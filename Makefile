@@ -3,10 +3,11 @@
 VENV ?= .venv
 PYTHON ?= python3
 PY := $(VENV)/bin/python
-# Generated code and build products live here (ignored by git); keyed by content.
-export OSPNN_CACHE_DIR ?= $(CURDIR)/.cache
+# Generated code and build products go to ospnn's one cache folder, the same for make and for
+# ospnn run by hand: $OSPNN_CACHE_DIR, else $XDG_CACHE_HOME/ospnn, else ~/.cache/ospnn
+# (`ospnn cache` prints it). The report goes to out/report/ospnn-report.pdf here.
 
-.PHONY: setup report test bench clean-cache
+.PHONY: setup report test bench cache clean-cache
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -26,5 +27,10 @@ test: setup
 bench: setup
 	$(VENV)/bin/ospnn bench
 
+cache: $(VENV)/.installed
+	$(VENV)/bin/ospnn cache
+
+# removes the folder ospnn itself uses (asked from Python, so it honours the same variables)
 clean-cache:
-	rm -rf $(OSPNN_CACHE_DIR)
+	@dir="$$($(PY) -c 'from ospnn.core.cache import cache_root; print(cache_root())')" && \
+	test -n "$$dir" && echo "rm -rf $$dir" && rm -rf "$$dir"

@@ -9,7 +9,7 @@ discrete controller samples position and velocity every T = 1/rate, holds u (ZOH
 it ``delay_steps`` samples later (default 1: the one-step computation delay of the real-time
 scenario; the simulation of section 4.1 applies the torque without delay). The velocity is
 either the true one or, as on the real robot, the backward difference of the sampled position
-through the Butterworth low-pass of the ``diff-lpf`` estimator. The loop is broken at the
+through the prewarped Tustin Butterworth of the ``diff-lpf`` estimator. The loop is broken at the
 plant input: L = z^-d [Kp Pₓ(z) + Kv V(z)] with Pₓ, Pᵥ the ZOH discretisations of 1/s² and
 1/s and V = Pᵥ, or F(z)(1 − z⁻¹)/T · Pₓ with the filter. The Kv limit is the largest Kv with every closed-loop pole inside the unit circle,
 for the critically damped family Kp = (Kv/2)² (bisection).
@@ -23,7 +23,7 @@ import warnings
 import control
 import numpy as np
 
-from ospnn.codegen.estimators import butterworth_lowpass
+from ospnn.codegen.estimators import analog_butterworth, butterworth_lowpass
 
 
 def filtered_error_loop(lam: float, lam_i: float) -> dict:
@@ -66,9 +66,10 @@ def open_loop(kp: float, kv: float, rate: float | None = None, delay_steps: int 
     """Loop transfer function at the plant input, as a state-space system (see the module docstring).
 
     ``rate`` None gives the continuous loop (Kv s + Kp)/s² (no delay), the velocity optionally
-    through a continuous Butterworth low-pass. With a rate and a filter, the velocity is what
-    the real-time estimator computes: the backward difference of the sampled position through
-    the Tustin Butterworth filter of :func:`ospnn.codegen.estimators.butterworth_lowpass`. Built as a
+    through the continuous Butterworth low-pass of :func:`ospnn.codegen.estimators.analog_butterworth`.
+    With a rate and a filter, the velocity is what the real-time estimator computes: the backward
+    difference of the sampled position through the prewarped Tustin Butterworth filter of
+    :func:`ospnn.codegen.estimators.butterworth_lowpass` (-3 dB exactly at ``filter_hz``). Built as a
     series connection of state-space blocks, so the plant's double pole is never cancelled
     numerically.
     """
@@ -83,10 +84,7 @@ def open_loop(kp: float, kv: float, rate: float | None = None, delay_steps: int 
         pick_position = np.array([[1.0, 0.0]])
         K = control.ss(Kpos.A, Kpos.B @ pick_position, Kpos.C, Kpos.D @ pick_position, T)
     elif filter_hz is not None:
-        wc = 2 * math.pi * filter_hz
-        k = np.arange(1, filter_order + 1)
-        den = np.real(np.poly(wc * np.exp(1j * np.pi * (2 * k + filter_order - 1) / (2 * filter_order))))
-        F = control.ss(control.tf([wc**filter_order], den))
+        F = analog_butterworth(filter_order, 2 * math.pi * filter_hz)
         K = control.append(control.ss([], [], [], [[kp]], 0), kv * F)
         K = control.ss(K.A, K.B, np.ones((1, 2)) @ K.C, np.ones((1, 2)) @ K.D, K.dt)
     else:

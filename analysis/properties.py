@@ -28,6 +28,7 @@ import casadi as ca
 import numpy as np
 
 from ospnn.analysis.evaluate import batch
+from ospnn.symbolic.friction import signed_level
 
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": 0, "ipopt.max_iter": 200,
                  "ipopt.tol": 1e-10}
@@ -209,14 +210,10 @@ def friction_components(friction, dq: np.ndarray) -> dict[str, np.ndarray]:
     dq = np.atleast_2d(dq)
     v = friction.sign_smoothing_velocity
     s = np.tanh(dq / v) if v > 0 else np.sign(dq)
-
-    def level(pos, neg):
-        return (pos + neg) / 2 * s + (pos - neg) / 2 * s**2
-
     return {
         "viscous": friction.viscous * dq,
-        "coulomb": level(friction.coulomb_pos, friction.coulomb_neg),
-        "stiction": level(friction.stiction_pos, friction.stiction_neg) * np.exp(-friction.decay * dq**2),
+        "coulomb": signed_level(friction.coulomb_pos, friction.coulomb_neg, s),
+        "stiction": signed_level(friction.stiction_pos, friction.stiction_neg, s) * np.exp(-friction.decay * dq**2),
     }
 
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ospnn.core.errors import OspnnError
 from ospnn.analysis.evaluate import jacobian_singular_values
 
 TUBE_MARGIN = 0.1
@@ -34,7 +35,7 @@ BOX_HALF_WIDTH = 0.3
 BOX_VELOCITY = 1.0
 
 
-class RegionError(ValueError):
+class RegionError(OspnnError, ValueError):
     """A region is empty or malformed (unknown name, inverted bounds, ...)."""
 
 

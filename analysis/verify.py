@@ -1,6 +1,9 @@
 """``ospnn verify``: properties P1-P4 over a region, the Lyapunov bounds, the linear analyses.
 
-:func:`run_verify` returns one JSON-ready dict::
+:func:`run_verify` returns a :class:`VerifyResult`: typed parts for what the table, the report
+and the command line read (each property's verdict and figures, the Lyapunov figures, the
+linear analyses, the verdict and failures), each keeping its check's whole record. Its
+``to_dict()`` is the JSON structure of ``ospnn verify --json``::
 
     {"region": {...}, "properties": {"P1": {...}, "P2": {...}, "P3": {...}, "P4": {...}},
      "lyapunov": {"ZM", "wM", "Kv_m", "kappa", "br", "bZ", "fraction_r_within_br",
@@ -8,8 +11,8 @@
      "linear": {"filtered_error", "id_loop", "kv_limits", ...}, "holds": bool, "failures": [...]}
 
 :func:`format_verify` renders it as a table, :func:`write_plots` draws ‖r(t)‖ against br,
-‖Z̃(t)‖ against bZ̃ and the Kv limit against the filter cutoff, :func:`main_verify` is the CLI
-entry point (exit 0: every property holds; 1: one fails; 2: bad input).
+‖Z̃(t)‖ against bZ̃ and the Kv limit against the filter cutoff; ``ospnn verify`` (:mod:`ospnn.cli`)
+runs them (exit 0: every property holds; 1: one fails; 2: bad input).
 """
 
 from __future__ import annotations
@@ -17,23 +20,606 @@ from __future__ import annotations
 import io
 import json
 import math
-import sys
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, ClassVar
 
 import numpy as np
+from matplotlib.figure import Figure
 
 from ospnn.analysis import linear, lyapunov, properties
 from ospnn.analysis.region import RegionError, make_region
+from ospnn.core.cache import write_atomic
 
 DEFAULT_SAMPLES = 2000
 DEFAULT_STARTS = 3
 LINEAR_DELAY_STEPS = 1
 
 
+# ----------------------------------------------------------------------------- typed result
+
+
+def _frozen(v):
+    """A record value with its lists as tuples (the typed parts are immutable)."""
+    if isinstance(v, (list, tuple)):
+        return tuple(_frozen(x) for x in v)
+    return v
+
+
+def _listed(v):
+    """The inverse of :func:`_frozen` for the JSON structure."""
+    if isinstance(v, tuple):
+        return [_listed(x) for x in v]
+    return v
+
+
+def _require(record: Mapping, keys: tuple[str, ...], part: str) -> None:
+    missing = [k for k in keys if k not in record]
+    if missing:
+        raise ValueError(f"{part}: the record has no {', '.join(map(repr, missing))} (it has {', '.join(record)})")
+
+
+def _merged(detail: Mapping, typed: Mapping) -> dict:
+    """The record with the typed fields' values written over it, in the record's key order."""
+    out = dict(detail)
+    for key, value in typed.items():
+        if value is None and key not in detail:
+            continue  # an optional figure the check did not produce
+        out[key] = _listed(value)
+    return out
+
+
+@dataclass(frozen=True)
+class JointState:
+    """A joint state where a figure is attained."""
+
+    q: tuple[float, ...]
+    """Joint positions (rad), shape (n,)."""
+    dq: tuple[float, ...] | None = None
+    """Joint velocities (rad/s), shape (n,), for velocity-dependent figures."""
+
+    @classmethod
+    def from_record(cls, record: Mapping) -> JointState:
+        return cls(q=_frozen(record["q"]), dq=_frozen(record["dq"]) if "dq" in record else None)
+
+    def to_dict(self) -> dict:
+        return {"q": list(self.q), **({"dq": list(self.dq)} if self.dq is not None else {})}
+
+
+@dataclass(frozen=True, kw_only=True)
+class PropertyCheck:
+    """One of the properties P1-P4 checked over the region (eqs. 7-13)."""
+
+    NAME: ClassVar[str] = ""
+    holds: bool
+    """Whether the property holds over the whole region."""
+    failure: str | None = None
+    """The check's own statement of why it fails (e.g. a singular pose), if it made one."""
+    detail: Mapping[str, Any]
+    """The check's whole record (states, sources, sampled values): :meth:`to_dict` is this,
+    with the typed fields written over it."""
+
+    def _typed(self) -> dict:
+        return {"holds": self.holds, "failure": self.failure}
+
+    def to_dict(self) -> dict:
+        return _merged(self.detail, self._typed())
+
+    def figures_text(self) -> str:
+        """The property's figures on one line (units included)."""
+        raise NotImplementedError
+
+    def where(self) -> str:
+        """Where the property fails (the check's own statement when it made one)."""
+        return self.failure or self._where()
+
+    def _where(self) -> str:
+        raise NotImplementedError
+
+
+@dataclass(frozen=True, kw_only=True)
+class InertiaCheck(PropertyCheck):
+    """P1: Mx symmetric positive definite, Mm ≤ λ(Mx) ≤ MM (7)."""
+
+    NAME: ClassVar[str] = "P1"
+    Mm: float
+    """Smallest eigenvalue of Mx over the region (kg; kg m² along the rotations)."""
+    MM: float
+    """Largest eigenvalue of Mx over the region (same units)."""
+    max_asymmetry: float
+    """Largest max |Mx - Mxᵀ| / ‖Mx‖ (dimensionless)."""
+    Mm_at: JointState
+    """Where Mm is attained."""
+
+    @classmethod
+    def from_record(cls, r: Mapping) -> InertiaCheck:
+        _require(r, ("holds", "Mm", "MM", "max_asymmetry", "Mm_at"), "P1")
+        return cls(holds=bool(r["holds"]), failure=r.get("failure"), detail=r, Mm=r["Mm"], MM=r["MM"],
+                   max_asymmetry=r["max_asymmetry"], Mm_at=JointState.from_record(r["Mm_at"]))
+
+    def _typed(self) -> dict:
+        return {**super()._typed(), "Mm": self.Mm, "MM": self.MM, "max_asymmetry": self.max_asymmetry,
+                "Mm_at": self.Mm_at.to_dict()}
+
+    def figures_text(self) -> str:
+        return f"Mm = {self.Mm:.5g}, MM = {self.MM:.5g} (max asymmetry {self.max_asymmetry:.2g})"
+
+    def _where(self) -> str:
+        return f"Mm = {self.Mm:.4g} (asymmetry {self.max_asymmetry:.2g}) at q = {list(self.Mm_at.q)}"
+
+
+@dataclass(frozen=True, kw_only=True)
+class SkewCheck(PropertyCheck):
+    """P2: Ṁx − 2Bx skew-symmetric (9)."""
+
+    NAME: ClassVar[str] = "P2"
+    max_skew_residual: float
+    """Largest ‖sym N‖₂ / ‖N‖₂, N = Ṁx − 2Bx (dimensionless; rounding gives ~1e-12)."""
+    max_symmetric_norm: float
+    """Largest ‖sym N‖₂ (kg/s, mixed)."""
+    tolerance: float
+    """P2 holds when max_skew_residual is below this."""
+    max_skew_residual_at: JointState
+    """Where the largest residual is attained."""
+
+    @classmethod
+    def from_record(cls, r: Mapping) -> SkewCheck:
+        _require(r, ("holds", "max_skew_residual", "max_symmetric_norm", "tolerance", "max_skew_residual_at"), "P2")
+        return cls(holds=bool(r["holds"]), failure=r.get("failure"), detail=r,
+                   max_skew_residual=r["max_skew_residual"], max_symmetric_norm=r["max_symmetric_norm"],
+                   tolerance=r["tolerance"], max_skew_residual_at=JointState.from_record(r["max_skew_residual_at"]))
+
+    def _typed(self) -> dict:
+        return {**super()._typed(), "max_skew_residual": self.max_skew_residual,
+                "max_symmetric_norm": self.max_symmetric_norm, "tolerance": self.tolerance,
+                "max_skew_residual_at": self.max_skew_residual_at.to_dict()}
+
+    def figures_text(self) -> str:
+        return (f"max skew residual = {self.max_skew_residual:.3g}, "
+                f"max ||sym(Mx_dot - 2Bx)|| = {self.max_symmetric_norm:.3g}")
+
+    def _where(self) -> str:
+        at = self.max_skew_residual_at
+        return (f"skew residual {self.max_skew_residual:.3g} > {self.tolerance:.0e} at "
+                f"q = {list(at.q)}, dq = {list(at.dq or ())}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrictionCheck(PropertyCheck):
+    """P3: the friction bounds (10-12)."""
+
+    NAME: ClassVar[str] = "P3"
+    tau_vis_M: float
+    """Viscous bound τvis,M (N m s/rad)."""
+    tau_cou_M: float
+    """Coulomb bound τcou,M (N m)."""
+    tau_sti_M: float
+    """Stiction bound τsti,M (N m)."""
+    max_ratio_viscous: float
+    """Largest friction term / its bound, viscous (≤ 1 when the bound holds)."""
+    max_ratio_coulomb: float
+    """The same, Coulomb."""
+    max_ratio_stiction: float
+    """The same, stiction."""
+
+    @classmethod
+    def from_record(cls, r: Mapping) -> FrictionCheck:
+        keys = ("tau_vis_M", "tau_cou_M", "tau_sti_M", "max_ratio_viscous", "max_ratio_coulomb", "max_ratio_stiction")
+        _require(r, ("holds", *keys), "P3")
+        return cls(holds=bool(r["holds"]), failure=r.get("failure"), detail=r, **{k: r[k] for k in keys})
+
+    def _typed(self) -> dict:
+        return {**super()._typed(), "tau_vis_M": self.tau_vis_M, "tau_cou_M": self.tau_cou_M,
+                "tau_sti_M": self.tau_sti_M, "max_ratio_viscous": self.max_ratio_viscous,
+                "max_ratio_coulomb": self.max_ratio_coulomb, "max_ratio_stiction": self.max_ratio_stiction}
+
+    def figures_text(self) -> str:
+        return (f"tau_vis,M = {self.tau_vis_M:.4g} N m s/rad, tau_cou,M = {self.tau_cou_M:.4g} N m, "
+                f"tau_sti,M = {self.tau_sti_M:.4g} N m")
+
+    def _where(self) -> str:
+        return (f"friction exceeds its bound: ratios viscous {self.max_ratio_viscous:.4g}, coulomb "
+                f"{self.max_ratio_coulomb:.4g}, stiction {self.max_ratio_stiction:.4g}")
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One pose of a sweep towards a singularity."""
+
+    distance: float
+    """Distance of the swept joint from its singular value (rad)."""
+    condition_J: float
+    """cond(J) there (dimensionless)."""
+    gx_norm: float
+    """‖gx‖ there (N, N m mixed)."""
+    MM: float
+    """λmax(Mx) there (kg, kg m² mixed)."""
+
+
+@dataclass(frozen=True)
+class SingularityGrowth:
+    """How ‖gx‖ and MM behave as one joint approaches a singular value (P4's demonstration)."""
+
+    joint: int
+    """The swept joint, 1-based."""
+    singular_value: float
+    """Its singular value (rad)."""
+    sweep: tuple[SweepPoint, ...]
+    """From the farthest to the closest distance."""
+    gx_grows: bool
+    """‖gx‖ at the closest distance exceeds ten times its value at the farthest."""
+    MM_grows: bool
+    """The same for MM."""
+    detail: Mapping[str, Any]
+    """The whole record."""
+
+    @classmethod
+    def from_record(cls, r: Mapping) -> SingularityGrowth:
+        _require(r, ("joint", "singular_value", "sweep", "gx_grows", "MM_grows"), "P4 singularity sweep")
+        sweep = tuple(SweepPoint(p["distance"], p["condition_J"], p["gx_norm"], p["MM"]) for p in r["sweep"])
+        return cls(joint=r["joint"], singular_value=r["singular_value"], sweep=sweep, gx_grows=r["gx_grows"],
+                   MM_grows=r["MM_grows"], detail=r)
+
+    def to_dict(self) -> dict:
+        return _merged(self.detail, {"joint": self.joint, "singular_value": self.singular_value,
+                                     "gx_grows": self.gx_grows, "MM_grows": self.MM_grows})
+
+
+@dataclass(frozen=True, kw_only=True)
+class GravityCheck(PropertyCheck):
+    """P4: gM = max ‖gx‖ over the region (13), claimed only where J is regular."""
+
+    NAME: ClassVar[str] = "P4"
+    gM: float
+    """max ‖gx(q)‖ over the region (N, N m mixed)."""
+    gM_at: JointState
+    """Where gM is attained."""
+    max_condition_J: float
+    """Largest cond(J) over the examined poses (dimensionless)."""
+    singularity_growth: Mapping[str, SingularityGrowth]
+    """``"wrist_q5_to_0"`` and ``"elbow_q3_to_singular"`` sweeps from the initial pose."""
+
+    @classmethod
+    def from_record(cls, r: Mapping) -> GravityCheck:
+        _require(r, ("holds", "gM", "gM_at", "max_condition_J", "singularity_growth"), "P4")
+        return cls(holds=bool(r["holds"]), failure=r.get("failure"), detail=r, gM=r["gM"],
+                   gM_at=JointState.from_record(r["gM_at"]), max_condition_J=r["max_condition_J"],
+                   singularity_growth={k: SingularityGrowth.from_record(v) for k, v in r["singularity_growth"].items()})
+
+    def _typed(self) -> dict:
+        return {**super()._typed(), "gM": self.gM, "gM_at": self.gM_at.to_dict(),
+                "max_condition_J": self.max_condition_J,
+                "singularity_growth": {k: v.to_dict() for k, v in self.singularity_growth.items()}}
+
+    def figures_text(self) -> str:
+        return f"gM = {self.gM:.5g} (max cond(J) {self.max_condition_J:.4g})"
+
+    def _where(self) -> str:
+        return f"gM = {self.gM} at q = {list(self.gM_at.q)}"
+
+
+PROPERTY_CHECKS: Mapping[str, type[PropertyCheck]] = {c.NAME: c for c in (InertiaCheck, SkewCheck, FrictionCheck,
+                                                                          GravityCheck)}
+
+
+@dataclass(frozen=True)
+class RegionSummary:
+    """The region the properties are claimed on (see :mod:`ospnn.analysis.region`)."""
+
+    name: str
+    """``"default"`` (the trajectory tube), ``"box"`` or a custom name."""
+    note: str
+    """What the region is, in words."""
+    min_abs_q5: float
+    """Smallest |q5| in the region (rad): 0 means it reaches the wrist singularity."""
+    min_singular_value_J: float
+    """Smallest singular value of J over the sampled poses."""
+    max_condition_J: float
+    """Largest cond(J) over the sampled poses (dimensionless)."""
+    detail: Mapping[str, Any]
+    """The whole description (bounds, boxes, velocity limits, ...)."""
+
+    @classmethod
+    def from_record(cls, r: Mapping) -> RegionSummary:
+        _require(r, ("name", "note", "min_abs_q5", "min_singular_value_J", "max_condition_J"), "region")
+        return cls(r["name"], r["note"], r["min_abs_q5"], r["min_singular_value_J"], r["max_condition_J"], r)
+
+    def to_dict(self) -> dict:
+        return _merged(self.detail, {"name": self.name, "note": self.note, "min_abs_q5": self.min_abs_q5,
+                                     "min_singular_value_J": self.min_singular_value_J,
+                                     "max_condition_J": self.max_condition_J})
+
+
+@dataclass(frozen=True)
+class FitResidual:
+    """How well one network's ideal weights fit the true term over the region."""
+
+    relative_rms: float
+    """RMS residual / RMS target (dimensionless)."""
+    max_abs: float
+    """Largest absolute residual (units of the target)."""
+    rank: int
+    """Rank of the regression matrix."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class LyapunovFigures:
+    """The ultimate bounds (55)-(57) and how often the run respects them (estimates, not certified)."""
+
+    ZM: float
+    """Bound on the ideal weights ‖Z‖ ≤ Z_M (dimensionless), from the fit."""
+    wM: float
+    """Bound on the whole error ‖w‖ ≤ w_M (37), the largest along the run."""
+    Kv_m: float
+    """Smallest eigenvalue of the NN controller's Kv (1/s)."""
+    kappa: float
+    """e-modification gain κ."""
+    br: float
+    """b_r = (w_M + κ Z_M²/4) / Kv,m (56) (m/s, rad/s mixed)."""
+    bZ: float
+    """b_Z̃ = sqrt(w_M/κ + Z_M²/4) + Z_M/2 (57) (dimensionless)."""
+    transient_s: float
+    """Seconds excluded from the r and Z̃ fractions."""
+    fraction_r_within_br: float | None
+    """Fraction of the post-transient samples with ‖r‖ ≤ b_r (None: no such samples)."""
+    fraction_Z_within_bZ: float | None
+    """The same for ‖Z̃‖ ≤ b_Z̃."""
+    fraction_Vdot_negative_outside: float | None
+    """Fraction of the samples outside the bound set with dV/dt < 0."""
+    fraction_Vdot_negative_all: float | None
+    """Fraction of all samples with dV/dt < 0."""
+    samples_outside: int
+    """Samples outside the bound set."""
+    max_r_norm_post_transient: float | None
+    """Largest ‖r‖ after the transient."""
+    max_Z_tilde_norm: float
+    """Largest ‖Z̃‖ along the run."""
+    fraction_run_in_region: float
+    """Fraction of the run's samples inside the verification region."""
+    fit_residuals: Mapping[str, FitResidual]
+    """Per network (M, B, g, f)."""
+    detail: Mapping[str, Any]
+    """The whole record (the fit's description, the run's status, the assumption)."""
+
+    _KEYS: ClassVar[tuple[str, ...]] = (
+        "ZM", "wM", "Kv_m", "kappa", "br", "bZ", "transient_s", "fraction_r_within_br", "fraction_Z_within_bZ",
+        "fraction_Vdot_negative_outside", "fraction_Vdot_negative_all", "samples_outside",
+        "max_r_norm_post_transient", "max_Z_tilde_norm", "fraction_run_in_region")
+
+    @classmethod
+    def from_record(cls, r: Mapping) -> LyapunovFigures:
+        _require(r, (*cls._KEYS, "fit_residuals"), "lyapunov")
+        fits = {n: FitResidual(v["relative_rms"], v["max_abs"], v["rank"]) for n, v in r["fit_residuals"].items()}
+        return cls(**{k: r[k] for k in cls._KEYS}, fit_residuals=fits, detail=r)
+
+    def to_dict(self) -> dict:
+        fits = {n: _merged(self.detail["fit_residuals"].get(n, {}),
+                           {"relative_rms": f.relative_rms, "max_abs": f.max_abs, "rank": f.rank})
+                for n, f in self.fit_residuals.items()}
+        return _merged(self.detail, {**{k: getattr(self, k) for k in self._KEYS}, "fit_residuals": fits})
+
+
+@dataclass(frozen=True)
+class FilteredErrorLoop:
+    """The filtered-error loop e/r = s / (s² + Λs + Λi) of one axis."""
+
+    lam: float
+    """Λ (1/s)."""
+    lam_i: float
+    """Λi (1/s²)."""
+    poles: tuple[tuple[float, float], ...]
+    """Poles as (re, im) (rad/s)."""
+    centre_rad_s: float
+    """Centre frequency of the band pass (rad/s)."""
+    band_rad_s: tuple[float, float]
+    """Lower and upper −3 dB frequencies (rad/s)."""
+    step_peak: float
+    """Peak of e for a unit step of r."""
+    step_peak_time_s: float
+    """When it peaks (s)."""
+    detail: Mapping[str, Any]
+    """The whole record (gain, bandwidth, settling, ...)."""
+
+    @classmethod
+    def from_record(cls, r: Mapping) -> FilteredErrorLoop:
+        keys = ("lam", "lam_i", "poles", "centre_rad_s", "band_rad_s", "step_peak", "step_peak_time_s")
+        _require(r, keys, "filtered-error loop")
+        return cls(*(_frozen(r[k]) for k in keys), detail=r)
+
+    def to_dict(self) -> dict:
+        return _merged(self.detail, {"lam": self.lam, "lam_i": self.lam_i, "poles": self.poles,
+                                     "centre_rad_s": self.centre_rad_s, "band_rad_s": self.band_rad_s,
+                                     "step_peak": self.step_peak, "step_peak_time_s": self.step_peak_time_s})
+
+
+@dataclass(frozen=True)
+class LoopMargins:
+    """The per-axis inverse-dynamics loop with gains Kp, Kv: stability and margins."""
+
+    kp: float
+    """Kp (1/s²)."""
+    kv: float
+    """Kv (1/s)."""
+    rate_hz: float | None
+    """Sampling rate (Hz); None for the continuous loop."""
+    delay_steps: int
+    """Computation delay (samples)."""
+    filter_hz: float | None
+    """Cut-off of the velocity filter (Hz); None without one."""
+    stable: bool
+    """Closed-loop stability."""
+    gain_margin_db: float | None
+    """Upper gain margin (dB); None when unbounded."""
+    phase_margin_deg: float | None
+    """Phase margin (deg); None when undefined."""
+    detail: Mapping[str, Any]
+    """The whole record (poles, crossover, spectral radius, ...)."""
+
+    _KEYS: ClassVar[tuple[str, ...]] = ("kp", "kv", "rate_hz", "delay_steps", "filter_hz", "stable",
+                                        "gain_margin_db", "phase_margin_deg")
+
+    @classmethod
+    def from_record(cls, r: Mapping) -> LoopMargins:
+        _require(r, cls._KEYS, "inverse-dynamics loop")
+        return cls(*(r[k] for k in cls._KEYS), detail=r)
+
+    def to_dict(self) -> dict:
+        return _merged(self.detail, {k: getattr(self, k) for k in self._KEYS})
+
+
+@dataclass(frozen=True)
+class KvLimits:
+    """The largest stable Kv of the sampled ID loop against the control rate and the filter cut-off."""
+
+    family: str
+    """The gain family (critically damped, Kp = (Kv/2)²)."""
+    delay_steps: int
+    """Computation delay (samples)."""
+    rate_hz: float
+    """The control rate of the cut-off curve (Hz)."""
+    vs_rate: tuple[tuple[float, float], ...]
+    """(rate (Hz), Kv limit (1/s)) without a filter."""
+    vs_cutoff: tuple[tuple[float, float], ...]
+    """(cut-off (Hz), Kv limit (1/s)) at ``rate_hz``."""
+    no_filter_at_rate: float
+    """Kv limit at ``rate_hz`` without a filter (1/s)."""
+    detail: Mapping[str, Any]
+    """The whole record."""
+
+    @classmethod
+    def from_record(cls, r: Mapping) -> KvLimits:
+        _require(r, ("family", "delay_steps", "rate_hz", "vs_rate", "vs_cutoff", "no_filter_at_rate"), "Kv limits")
+        return cls(r["family"], r["delay_steps"], r["rate_hz"],
+                   tuple((p["rate_hz"], p["kv_max"]) for p in r["vs_rate"]),
+                   tuple((p["cutoff_hz"], p["kv_max"]) for p in r["vs_cutoff"]), r["no_filter_at_rate"], r)
+
+    def to_dict(self) -> dict:
+        return _merged(self.detail, {
+            "family": self.family, "delay_steps": self.delay_steps,
+            "vs_rate": [{"rate_hz": f, "kv_max": k} for f, k in self.vs_rate],
+            "vs_cutoff": [{"cutoff_hz": c, "kv_max": k} for c, k in self.vs_cutoff],
+            "no_filter_at_rate": self.no_filter_at_rate, "rate_hz": self.rate_hz})
+
+
+@dataclass(frozen=True)
+class ConfiguredGains:
+    """The configuration the linear analyses mark on their curves."""
+
+    rate_hz: float
+    """Control rate (Hz)."""
+    kv: float
+    """Inverse-dynamics Kv (1/s, first axis)."""
+    kp: float
+    """Inverse-dynamics Kp (1/s², first axis)."""
+    filter_hz: float | None
+    """The simulation's velocity filter (Hz); None: none."""
+    realtime_filter_hz: float | None
+    """The real-time scenario's diff-lpf cut-off (Hz)."""
+
+    def to_dict(self) -> dict:
+        return {"rate_hz": self.rate_hz, "kv": self.kv, "kp": self.kp, "filter_hz": self.filter_hz,
+                "realtime_filter_hz": self.realtime_filter_hz}
+
+
+ID_LOOPS = ("id_loop_continuous", "id_loop", "id_loop_no_delay")
+"""The ID loops every analysis has (continuous, sampled with delay, sampled without)."""
+
+
+@dataclass(frozen=True)
+class LinearAnalysis:
+    """The linear analyses: filtered-error loops, the sampled ID loop, the Kv limits."""
+
+    filtered_error: tuple[FilteredErrorLoop, ...]
+    """One per distinct (Λ, Λi) of the NN controller."""
+    loops: Mapping[str, LoopMargins]
+    """:data:`ID_LOOPS`, plus ``"id_loop_realtime_filter"`` when the real-time filter is analysed."""
+    kv_limits: KvLimits
+    """Kv limit curves."""
+    configured: ConfiguredGains
+    """The configured values."""
+    assumptions: str
+    """What the analyses assume, in words."""
+    kv_limit_realtime_filter: float | None = None
+    """Kv limit with the real-time filter (1/s), when analysed."""
+
+    def to_dict(self) -> dict:
+        out: dict[str, Any] = {"filtered_error": [fe.to_dict() for fe in self.filtered_error]}
+        out.update({k: self.loops[k].to_dict() for k in ID_LOOPS})
+        out.update({"kv_limits": self.kv_limits.to_dict(), "configured": self.configured.to_dict(),
+                    "assumptions": self.assumptions})
+        if "id_loop_realtime_filter" in self.loops:
+            out["id_loop_realtime_filter"] = self.loops["id_loop_realtime_filter"].to_dict()
+        if self.kv_limit_realtime_filter is not None:
+            out["kv_limit_realtime_filter"] = self.kv_limit_realtime_filter
+        return out
+
+
+@dataclass(frozen=True)
+class LyapunovSignals:
+    """Time series along the NN run, each of shape (N,), for plots (not part of the JSON)."""
+
+    t: np.ndarray
+    """Time (s)."""
+    r_norm: np.ndarray
+    """‖r‖ (m/s, rad/s mixed)."""
+    Z_tilde_norm: np.ndarray
+    """‖Z̃‖ = ‖Z − Ẑ‖ with the fitted ideal weights (dimensionless)."""
+    w_norm: np.ndarray
+    """‖w‖ = ‖η − ξ‖ (37)."""
+    V: np.ndarray
+    """The Lyapunov function (47)."""
+
+
+@dataclass(frozen=True)
+class VerifyResult:
+    """Everything ``ospnn verify`` computes; :meth:`to_dict` is its JSON structure."""
+
+    region: RegionSummary
+    """The region the properties are claimed on."""
+    samples: int
+    """Seeded samples of the region."""
+    seed: int
+    """Sampling seed."""
+    optimiser_starts: int
+    """IPOPT starts per extreme."""
+    properties: Mapping[str, PropertyCheck]
+    """``"P1"`` (:class:`InertiaCheck`), ``"P2"`` (:class:`SkewCheck`), ``"P3"``
+    (:class:`FrictionCheck`), ``"P4"`` (:class:`GravityCheck`), in that order."""
+    lyapunov: LyapunovFigures
+    """The Lyapunov bounds and fractions."""
+    linear: LinearAnalysis
+    """The linear analyses."""
+    holds: bool
+    """Every property holds."""
+    failures: tuple[str, ...]
+    """``"<property>: <where it fails>"`` for each failing property."""
+    signals: LyapunovSignals | None = None
+    """The time series, when asked for (``keep_signals=True``)."""
+
+    def to_dict(self) -> dict:
+        return {
+            "region": self.region.to_dict(), "samples": self.samples, "seed": self.seed,
+            "optimiser_starts": self.optimiser_starts,
+            "properties": {name: p.to_dict() for name, p in self.properties.items()},
+            "lyapunov": self.lyapunov.to_dict(), "linear": self.linear.to_dict(),
+            "holds": self.holds, "failures": list(self.failures),
+        }
+
+
+def verdict(properties: Mapping[str, PropertyCheck]) -> tuple[bool, tuple[str, ...]]:
+    """(every property holds, the failures as ``"<name>: <where>"``)."""
+    failures = tuple(f"{name}: {p.where()}" for name, p in properties.items() if not p.holds)
+    return not failures, failures
+
+
+# ----------------------------------------------------------------------------- computation
+
+
 def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMPLES, seed: int = 0,
                starts: int = DEFAULT_STARTS, fit_samples: int | None = None, ridge: float = 0.0,
                model=None, scenario=None, run=None, linear_grid: dict | None = None,
-               keep_signals: bool = False) -> dict:
+               keep_signals: bool = False) -> VerifyResult:
     """Verify P1-P4 on ``region``, estimate and check the Lyapunov bounds, run the linear analyses.
 
     Parameters
@@ -53,7 +639,11 @@ def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMP
     linear_grid : dict, optional
         ``{"rates": [...], "cutoffs_hz": [...]}`` for the Kv-limit curves.
     keep_signals : bool
-        Also return the time series (numpy arrays) under ``"_signals"`` (not JSON-ready), for plots.
+        Also keep the time series (:class:`LyapunovSignals`, not in the JSON), for plots.
+
+    Returns
+    -------
+    VerifyResult
     """
     from ospnn.core.config import Config, with_scenario
     from ospnn.sim.compiled import simulate
@@ -122,30 +712,27 @@ def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMP
                                                         realtime_cutoff, order)
         lin["kv_limit_realtime_filter"] = linear.kv_limit(rate, LINEAR_DELAY_STEPS, realtime_cutoff,
                                                           filter_order=order)
-    failures = [f"{name}: {_where(name, p)}" for name, p in props.items() if not p["holds"]]
-    result = {
-        "region": reg.describe(model, min(samples, 2000), seed),
-        "samples": int(samples), "seed": int(seed), "optimiser_starts": int(starts),
-        "properties": props, "lyapunov": lyap, "linear": lin,
-        "holds": not failures, "failures": failures,
-    }
-    if keep_signals:
-        result["_signals"] = {k: signals[k] for k in ("t", "r_norm", "Z_tilde_norm", "w_norm", "V")}
-    return result
+    props = {name: PROPERTY_CHECKS[name].from_record(record) for name, record in props.items()}
+    holds, failures = verdict(props)
+    linear_part = LinearAnalysis(
+        filtered_error=tuple(FilteredErrorLoop.from_record(fe) for fe in lin["filtered_error"]),
+        loops={k: LoopMargins.from_record(lin[k]) for k in (*ID_LOOPS, "id_loop_realtime_filter") if k in lin},
+        kv_limits=KvLimits.from_record(lin["kv_limits"]),
+        configured=ConfiguredGains(**lin["configured"]),
+        assumptions=lin["assumptions"],
+        kv_limit_realtime_filter=lin.get("kv_limit_realtime_filter"),
+    )
+    return VerifyResult(
+        region=RegionSummary.from_record(reg.describe(model, min(samples, 2000), seed)),
+        samples=int(samples), seed=int(seed), optimiser_starts=int(starts),
+        properties=props, lyapunov=LyapunovFigures.from_record(lyap), linear=linear_part,
+        holds=holds, failures=failures,
+        signals=LyapunovSignals(**{k: signals[k] for k in ("t", "r_norm", "Z_tilde_norm", "w_norm", "V")})
+        if keep_signals else None,
+    )
 
 
-def _where(name: str, p: dict) -> str:
-    if "failure" in p:
-        return p["failure"]
-    if name == "P1":
-        return f"Mm = {p['Mm']:.4g} (asymmetry {p['max_asymmetry']:.2g}) at q = {p['Mm_at']['q']}"
-    if name == "P2":
-        return (f"skew residual {p['max_skew_residual']:.3g} > {p['tolerance']:.0e} at "
-                f"q = {p['max_skew_residual_at']['q']}, dq = {p['max_skew_residual_at']['dq']}")
-    if name == "P3":
-        return (f"friction exceeds its bound: ratios viscous {p['max_ratio_viscous']:.4g}, coulomb "
-                f"{p['max_ratio_coulomb']:.4g}, stiction {p['max_ratio_stiction']:.4g}")
-    return f"gM = {p['gM']} at q = {p['gM_at']['q']}"
+# ----------------------------------------------------------------------------- output
 
 
 def _num(x, fmt=".4g") -> str:
@@ -156,60 +743,55 @@ def _num(x, fmt=".4g") -> str:
     return format(x, fmt)
 
 
-def format_verify(result: dict) -> str:
+def format_verify(result: VerifyResult) -> str:
     """A readable table of :func:`run_verify`'s result."""
-    p, ly, li = result["properties"], result["lyapunov"], result["linear"]
-    reg = result["region"]
+    p, ly, li = result.properties, result.lyapunov, result.linear
+    reg = result.region
     out = io.StringIO()
     w = out.write
-    w(f"region '{reg['name']}': {reg['note']}\n")
-    w(f"  min |q5| = {reg['min_abs_q5']:.4g} rad, min singular value of J = {reg['min_singular_value_J']:.4g}, "
-      f"max cond(J) = {reg['max_condition_J']:.4g}; {result['samples']} samples, seed {result['seed']}, "
-      f"{result['optimiser_starts']} optimiser starts\n\n")
+    w(f"region '{reg.name}': {reg.note}\n")
+    w(f"  min |q5| = {reg.min_abs_q5:.4g} rad, min singular value of J = {reg.min_singular_value_J:.4g}, "
+      f"max cond(J) = {reg.max_condition_J:.4g}; {result.samples} samples, seed {result.seed}, "
+      f"{result.optimiser_starts} optimiser starts\n\n")
     w(f"{'property':<10}{'holds':<7}figures\n")
-    w(f"{'P1':<10}{str(p['P1']['holds']):<7}Mm = {p['P1']['Mm']:.5g}, MM = {p['P1']['MM']:.5g} "
-      f"(max asymmetry {p['P1']['max_asymmetry']:.2g})\n")
-    w(f"{'P2':<10}{str(p['P2']['holds']):<7}max skew residual = {p['P2']['max_skew_residual']:.3g}, "
-      f"max ||sym(Mx_dot - 2Bx)|| = {p['P2']['max_symmetric_norm']:.3g}\n")
-    w(f"{'P3':<10}{str(p['P3']['holds']):<7}tau_vis,M = {p['P3']['tau_vis_M']:.4g} N m s/rad, "
-      f"tau_cou,M = {p['P3']['tau_cou_M']:.4g} N m, tau_sti,M = {p['P3']['tau_sti_M']:.4g} N m\n")
-    w(f"{'P4':<10}{str(p['P4']['holds']):<7}gM = {p['P4']['gM']:.5g} (max cond(J) {p['P4']['max_condition_J']:.4g})\n")
+    for name, check in p.items():
+        w(f"{name:<10}{str(check.holds):<7}{check.figures_text()}\n")
+    gravity = p["P4"]  # its sweeps towards the singularities, under its line (the last)
     for key, label in (("wrist_q5_to_0", "q5 -> 0"), ("elbow_q3_to_singular", "elbow")):
-        s = p["P4"]["singularity_growth"][key]["sweep"]
-        w(f"{'':<17}{label}: ||gx|| {s[0]['gx_norm']:.4g} -> {s[-1]['gx_norm']:.4g}, MM {s[0]['MM']:.4g} -> "
-          f"{s[-1]['MM']:.4g} for distance {s[0]['distance']:g} -> {s[-1]['distance']:g} rad\n")
+        s = gravity.singularity_growth[key].sweep
+        w(f"{'':<17}{label}: ||gx|| {s[0].gx_norm:.4g} -> {s[-1].gx_norm:.4g}, MM {s[0].MM:.4g} -> "
+          f"{s[-1].MM:.4g} for distance {s[0].distance:g} -> {s[-1].distance:g} rad\n")
     w("\nLyapunov bounds (estimates, not certified)\n")
-    res = ", ".join(f"{k} {v['relative_rms']:.3g}" for k, v in ly["fit_residuals"].items())
-    w(f"  ZM = {ly['ZM']:.5g} (fit relative residuals: {res}), wM = {ly['wM']:.5g}, "
-      f"Kv,m = {ly['Kv_m']:g}, kappa = {ly['kappa']:g}\n")
-    w(f"  br = {ly['br']:.5g} (max ||r|| after {ly['transient_s']:g} s: {_num(ly['max_r_norm_post_transient'])}), "
-      f"bZ = {ly['bZ']:.5g} (max ||Z~||: {ly['max_Z_tilde_norm']:.5g})\n")
-    w(f"  fraction of time ||r|| <= br: {_num(ly['fraction_r_within_br'])}, ||Z~|| <= bZ: "
-      f"{_num(ly['fraction_Z_within_bZ'])}, dV/dt < 0 outside the set: {_num(ly['fraction_Vdot_negative_outside'])} "
-      f"({ly['samples_outside']} samples outside; dV/dt < 0 overall {_num(ly['fraction_Vdot_negative_all'])})\n")
-    w(f"  run in region: {_num(ly['fraction_run_in_region'])} of the time\n")
+    res = ", ".join(f"{k} {v.relative_rms:.3g}" for k, v in ly.fit_residuals.items())
+    w(f"  ZM = {ly.ZM:.5g} (fit relative residuals: {res}), wM = {ly.wM:.5g}, "
+      f"Kv,m = {ly.Kv_m:g}, kappa = {ly.kappa:g}\n")
+    w(f"  br = {ly.br:.5g} (max ||r|| after {ly.transient_s:g} s: {_num(ly.max_r_norm_post_transient)}), "
+      f"bZ = {ly.bZ:.5g} (max ||Z~||: {ly.max_Z_tilde_norm:.5g})\n")
+    w(f"  fraction of time ||r|| <= br: {_num(ly.fraction_r_within_br)}, ||Z~|| <= bZ: "
+      f"{_num(ly.fraction_Z_within_bZ)}, dV/dt < 0 outside the set: {_num(ly.fraction_Vdot_negative_outside)} "
+      f"({ly.samples_outside} samples outside; dV/dt < 0 overall {_num(ly.fraction_Vdot_negative_all)})\n")
+    w(f"  run in region: {_num(ly.fraction_run_in_region)} of the time\n")
     w("\nLinear analyses\n")
-    for fe in li["filtered_error"]:
-        w(f"  e/r = s/(s^2 + {fe['lam']:g} s + {fe['lam_i']:g}): poles {_poles(fe['poles'])}, centre "
-          f"{fe['centre_rad_s']:.4g} rad/s, -3 dB band {fe['band_rad_s'][0]:.4g}-{fe['band_rad_s'][1]:.4g} rad/s, "
-          f"step peak {fe['step_peak']:.4g} at {fe['step_peak_time_s']:.4g} s\n")
+    for fe in li.filtered_error:
+        w(f"  e/r = s/(s^2 + {fe.lam:g} s + {fe.lam_i:g}): poles {_poles(fe.poles)}, centre "
+          f"{fe.centre_rad_s:.4g} rad/s, -3 dB band {fe.band_rad_s[0]:.4g}-{fe.band_rad_s[1]:.4g} rad/s, "
+          f"step peak {fe.step_peak:.4g} at {fe.step_peak_time_s:.4g} s\n")
     for key in ("id_loop_continuous", "id_loop_no_delay", "id_loop", "id_loop_realtime_filter"):
-        if key in li:
-            d = li[key]
-            w(f"  {key}: Kp {d['kp']:g}, Kv {d['kv']:g}, rate {d['rate_hz']}, delay {d['delay_steps']}, "
-              f"filter {d['filter_hz']}: stable {d['stable']}, GM {_num(d['gain_margin_db'])} dB, "
-              f"PM {_num(d['phase_margin_deg'])} deg\n")
-    kl = li["kv_limits"]
-    w(f"  Kv limit ({kl['family']}, delay {kl['delay_steps']}):\n")
-    w("    rate (Hz): " + ", ".join(f"{r['rate_hz']:g}: {_num(r['kv_max'])}" +
-                                   (" *" if r["rate_hz"] == li["configured"]["rate_hz"] else "")
-                                   for r in kl["vs_rate"]) + "\n")
-    w(f"    filter cutoff (Hz) at {kl['rate_hz']:g} Hz: " + ", ".join(
-        f"{r['cutoff_hz']:g}: {_num(r['kv_max'])}" + (" (realtime)" if r["cutoff_hz"] == li["configured"]["realtime_filter_hz"] else "")
-        for r in kl["vs_cutoff"]) + f", none: {_num(kl['no_filter_at_rate'])} *\n")
-    w(f"    (* configured: rate {li['configured']['rate_hz']:g} Hz, no filter; ID Kv = {li['configured']['kv']:g})\n")
-    w("\nverdict: " + ("every property holds on the region" if result["holds"] else
-                       "FAILED: " + "; ".join(result["failures"])) + "\n")
+        if key in li.loops:
+            d = li.loops[key]
+            w(f"  {key}: Kp {d.kp:g}, Kv {d.kv:g}, rate {d.rate_hz}, delay {d.delay_steps}, "
+              f"filter {d.filter_hz}: stable {d.stable}, GM {_num(d.gain_margin_db)} dB, "
+              f"PM {_num(d.phase_margin_deg)} deg\n")
+    kl, conf = li.kv_limits, li.configured
+    w(f"  Kv limit ({kl.family}, delay {kl.delay_steps}):\n")
+    w("    rate (Hz): " + ", ".join(f"{rate:g}: {_num(kv)}" + (" *" if rate == conf.rate_hz else "")
+                                   for rate, kv in kl.vs_rate) + "\n")
+    w(f"    filter cutoff (Hz) at {kl.rate_hz:g} Hz: " + ", ".join(
+        f"{cut:g}: {_num(kv)}" + (" (realtime)" if cut == conf.realtime_filter_hz else "")
+        for cut, kv in kl.vs_cutoff) + f", none: {_num(kl.no_filter_at_rate)} *\n")
+    w(f"    (* configured: rate {conf.rate_hz:g} Hz, no filter; ID Kv = {conf.kv:g})\n")
+    w("\nverdict: " + ("every property holds on the region" if result.holds else
+                       "FAILED: " + "; ".join(result.failures)) + "\n")
     return out.getvalue()
 
 
@@ -217,53 +799,45 @@ def _poles(poles) -> str:
     return ", ".join(f"{re:.4g}{im:+.4g}j" for re, im in poles)
 
 
-def write_plots(result: dict, out_dir) -> list[Path]:
+def write_plots(result: VerifyResult, out_dir) -> list[Path]:
     """PNG figures: ‖r(t)‖ vs br, ‖Z̃(t)‖ vs bZ̃ (needs ``keep_signals=True``), Kv limit vs cutoff.
 
     Files are written atomically; returns their paths.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ospnn.core.cache import write_atomic
-
     out_dir = Path(out_dir)
     written = []
 
     def save(fig, name):
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=120)
-        plt.close(fig)
         path = out_dir / name
         write_atomic(path, buf.getvalue())
         written.append(path)
 
-    ly = result["lyapunov"]
-    sig = result.get("_signals")
+    ly = result.lyapunov
+    sig = result.signals
     if sig is not None:
-        for key, bound, label, name in (("r_norm", ly["br"], "||r(t)||", "r_vs_br.png"),
-                                        ("Z_tilde_norm", ly["bZ"], "||Z~(t)||", "Ztilde_vs_bZ.png")):
-            fig, ax = plt.subplots(figsize=(6, 3.2))
-            ax.semilogy(sig["t"], np.maximum(sig[key], 1e-12), lw=0.8, label=label)
+        for series, bound, label, name in ((sig.r_norm, ly.br, "||r(t)||", "r_vs_br.png"),
+                                           (sig.Z_tilde_norm, ly.bZ, "||Z~(t)||", "Ztilde_vs_bZ.png")):
+            fig = Figure(figsize=(6, 3.2))
+            ax = fig.subplots()
+            ax.semilogy(sig.t, np.maximum(series, 1e-12), lw=0.8, label=label)
             ax.axhline(bound, color="r", ls="--", label=f"bound {bound:.3g}")
-            ax.axvline(ly["transient_s"], color="0.6", ls=":", label="end of transient")
+            ax.axvline(ly.transient_s, color="0.6", ls=":", label="end of transient")
             ax.set_xlabel("time (s)")
             ax.set_ylabel(label + " (mixed units)")
             ax.legend(fontsize=8)
             fig.tight_layout()
             save(fig, name)
-    kl = result["linear"]["kv_limits"]
-    fig, ax = plt.subplots(figsize=(6, 3.2))
-    c = [r["cutoff_hz"] for r in kl["vs_cutoff"]]
-    k = [r["kv_max"] for r in kl["vs_cutoff"]]
-    ax.semilogx(c, k, "o-", label=f"Kv limit at {kl['rate_hz']:g} Hz, delay {kl['delay_steps']}")
-    ax.axhline(kl["no_filter_at_rate"], color="g", ls="--", label=f"no filter: {kl['no_filter_at_rate']:.4g}")
-    conf = result["linear"]["configured"]
-    ax.axhline(conf["kv"], color="r", ls=":", label=f"configured ID Kv = {conf['kv']:g}")
-    if conf.get("realtime_filter_hz"):
-        ax.axvline(conf["realtime_filter_hz"], color="0.5", ls=":", label=f"realtime filter {conf['realtime_filter_hz']:g} Hz")
+    kl, conf = result.linear.kv_limits, result.linear.configured
+    fig = Figure(figsize=(6, 3.2))
+    ax = fig.subplots()
+    ax.semilogx([c for c, _ in kl.vs_cutoff], [k for _, k in kl.vs_cutoff], "o-",
+                label=f"Kv limit at {kl.rate_hz:g} Hz, delay {kl.delay_steps}")
+    ax.axhline(kl.no_filter_at_rate, color="g", ls="--", label=f"no filter: {kl.no_filter_at_rate:.4g}")
+    ax.axhline(conf.kv, color="r", ls=":", label=f"configured ID Kv = {conf.kv:g}")
+    if conf.realtime_filter_hz:
+        ax.axvline(conf.realtime_filter_hz, color="0.5", ls=":", label=f"realtime filter {conf.realtime_filter_hz:g} Hz")
     ax.set_xlabel("velocity filter cutoff (Hz)")
     ax.set_ylabel("largest stable Kv (1/s)")
     ax.legend(fontsize=7)
@@ -274,7 +848,7 @@ def write_plots(result: dict, out_dir) -> list[Path]:
 
 def _plain(obj):
     if isinstance(obj, dict):
-        return {k: _plain(v) for k, v in obj.items() if not k.startswith("_")}
+        return {k: _plain(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [_plain(v) for v in obj]
     if isinstance(obj, (np.floating, np.integer, np.bool_)):
@@ -284,46 +858,6 @@ def _plain(obj):
     return obj
 
 
-def to_json(result: dict) -> str:
+def to_json(result: VerifyResult) -> str:
     """JSON text of a :func:`run_verify` result (infinities as "inf", signals dropped)."""
-    return json.dumps(_plain(result), indent=2)
-
-
-def main_verify(args) -> int:
-    """CLI entry point. ``args`` has ``config`` (path or None), ``region`` ('default' | 'box'),
-    ``json`` (path or None) and optionally ``out`` (plot folder, None: no plots), ``samples``,
-    ``seed``.
-
-    Prints the table; writes the JSON and the plots. Returns 0 when every property holds,
-    1 when one fails (printing which and where), 2 on bad input.
-    """
-    from ospnn.core.cache import write_atomic
-    from ospnn.core.config import ConfigError, load_config
-    from ospnn.sim.scenario import ScenarioError
-    from ospnn.symbolic import ModelError, ModelInputError, SingularPoseError
-
-    try:
-        config = load_config(getattr(args, "config", None))
-        region = getattr(args, "region", "default") or "default"
-        if region not in ("default", "box"):
-            raise RegionError(f"unknown region {region!r} (known: default, box)")
-        result = run_verify(config, region=region,
-                            samples=getattr(args, "samples", None) or DEFAULT_SAMPLES,
-                            seed=getattr(args, "seed", None) or 0, keep_signals=True)
-    except (ConfigError, RegionError, ModelError, ModelInputError, SingularPoseError, ScenarioError) as exc:
-        print(f"ospnn verify: error: {exc}", file=sys.stderr)
-        return 2
-    print(format_verify(result), end="")
-    json_path = getattr(args, "json", None)
-    if json_path:
-        write_atomic(Path(json_path), to_json(result) + "\n")
-        print(f"JSON in {json_path}")
-    out_dir = getattr(args, "out", None)
-    if out_dir:
-        paths = write_plots(result, out_dir)
-        print(f"plots in {out_dir}: {', '.join(p.name for p in paths)}")
-    if not result["holds"]:
-        for f in result["failures"]:
-            print(f"ospnn verify: property fails: {f}", file=sys.stderr)
-        return 1
-    return 0
+    return json.dumps(_plain(result.to_dict()), indent=2)

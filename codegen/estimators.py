@@ -7,8 +7,8 @@ Every estimator has the signature the compiled loop drives::
 q_meas: quantised (and possibly noisy) joint positions sampled now (rad); dq_true: the true
 joint velocity, used only by ``ideal``; tau: the torque applied over the period that just
 ended (N m); s: the estimator's state. Designs use python-control: the Butterworth filter is
-discretised with ``c2d`` (Tustin), the Kalman gain comes from ``dlqe``, the model-based
-observer's gain from ``place``. Each design also returns its error-dynamics poles so that the
+discretised with ``c2d`` (Tustin, prewarped at the cut-off), the Kalman gain comes from
+``dlqe``, the model-based observer's gain from ``acker``. Each design also returns its error-dynamics poles so that the
 configuration can be refused when they are not inside the unit circle.
 """
 
@@ -41,16 +41,77 @@ def _function(q_meas, dq_true, tau, s, q_hat, dq_hat, s_next) -> ca.Function:
                        ["q_meas", "dq_true", "tau", "s"], ["q_hat", "dq_hat", "s_next"])
 
 
-def butterworth_lowpass(order: int, cutoff_hz: float, period: float):
-    """Discrete Butterworth low-pass (unit DC gain), Tustin-discretised, state-space form."""
+def analog_butterworth(order: int, wc: float):
+    """Continuous Butterworth low-pass of the given order, -3 dB at ``wc`` (rad/s), unit DC gain.
+
+    The poles are wc exp(jπ(2k + order − 1) / (2 order)), k = 1..order, the left half of the
+    circle of radius wc. Realised as the normalised prototype (wc = 1) in controllable
+    canonical form with time scaled by wc (A, B multiplied by wc), which keeps the matrix
+    entries of order wc instead of wc**order.
+
+    Parameters
+    ----------
+    order : int
+        Filter order, at least 1.
+    wc : float
+        Cut-off angular frequency (rad/s), positive and finite.
+
+    Returns
+    -------
+    control.StateSpace
+        Continuous-time, one input, one output, ``order`` states.
+    """
     import control  # imported where needed: python-control takes a second to import
 
-    wc = 2 * np.pi * cutoff_hz
+    if isinstance(order, bool) or int(order) != order or order < 1:
+        raise ValueError(f"Butterworth order must be a positive integer, got {order!r}")
+    if not (np.isfinite(wc) and wc > 0):
+        raise ValueError(f"Butterworth cut-off must be a positive finite angular frequency, got {wc!r} rad/s")
+    order = int(order)
     k = np.arange(1, order + 1)
-    poles = wc * np.exp(1j * np.pi * (2 * k + order - 1) / (2 * order))
-    den = np.real(np.poly(poles))
-    continuous = control.tf([wc**order], den)
-    return control.ss(control.c2d(continuous, period, method="tustin"))
+    den = np.real(np.poly(np.exp(1j * np.pi * (2 * k + order - 1) / (2 * order))))  # monic, wc = 1
+    A = np.zeros((order, order))
+    A[:-1, 1:] = np.eye(order - 1)
+    A[-1, :] = -den[:0:-1]
+    B = np.zeros((order, 1))
+    B[-1, 0] = 1.0
+    C = np.zeros((1, order))
+    C[0, 0] = den[-1]  # numerator = the constant term: unit DC gain
+    return control.ss(wc * A, wc * B, C, np.zeros((1, 1)))
+
+
+def butterworth_lowpass(order: int, cutoff_hz: float, period: float):
+    """Discrete Butterworth low-pass, -3 dB exactly at ``cutoff_hz``, unit DC gain.
+
+    :func:`analog_butterworth` discretised by Tustin's method prewarped at the cut-off
+    (python-control ``c2d(..., "tustin", prewarp_frequency=wc)``): the bilinear map then sends
+    z = exp(j wc T) to s = j wc, so the discrete filter's gain at the cut-off is the analog
+    one, 1/√2; without prewarping the realised cut-off would be (2/T) atan(wc T / 2), 11 % low
+    at 200 Hz and 28 % low at 400 Hz for T = 1 ms.
+
+    Parameters
+    ----------
+    order : int
+        Filter order, at least 1.
+    cutoff_hz : float
+        -3 dB frequency (Hz), below the Nyquist frequency 1 / (2 period).
+    period : float
+        Sampling period T (s).
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete-time (dt = period), one input, one output, ``order`` states.
+    """
+    import control
+
+    if not (np.isfinite(period) and period > 0):
+        raise ValueError(f"Butterworth sampling period must be positive and finite, got {period!r} s")
+    if not (np.isfinite(cutoff_hz) and 0 < cutoff_hz < 0.5 / period):
+        raise ValueError(f"Butterworth cut-off {cutoff_hz!r} Hz must be positive and below the Nyquist "
+                         f"frequency {0.5 / period:g} Hz of the period {period!r} s")
+    wc = 2 * np.pi * cutoff_hz
+    return control.c2d(analog_butterworth(order, wc), period, method="tustin", prewarp_frequency=wc)
 
 
 def quantisation_resolution(model: SymbolicModel, cfg: SensingConfig) -> np.ndarray:
@@ -128,11 +189,31 @@ def kalman(model: SymbolicModel, cfg: SensingConfig, period: float, q0, resoluti
 
 def observer_gain(period: float, poles) -> np.ndarray:
     """Gain L (3,) placing the error poles of the current-estimate observer of
-    x = (q, q̇, d) with q̈ = a_model + d and d a constant acceleration disturbance."""
+    x = (q, q̇, d) with q̈ = a_model + d and d a constant acceleration disturbance.
+
+    The error dynamics are e⁺ = (A − L C A) e, i.e. the dual of state feedback on
+    (Aᵀ, (C A)ᵀ). With one measurement the gain is unique, so Ackermann's formula
+    (python-control ``acker``) gives it and, unlike ``place``, accepts repeated poles.
+
+    Parameters
+    ----------
+    period : float
+        Sampling period T (s).
+    poles : array_like, shape (3,)
+        Requested discrete error poles (real, or complex-conjugate pairs).
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        L = (L_q, L_v, L_d): corrections of q̂ (1), q̇̂ (1/s), d̂ (1/s²) per unit innovation (rad).
+    """
     import control
 
+    poles = np.asarray(poles)
+    if poles.shape != (3,):
+        raise ValueError(f"observer poles must be 3 values, got shape {poles.shape}: {poles!r}")
     A, C = _disturbance_model(period)
-    return control.place(A.T, (C @ A).T, list(poles)).T.ravel()
+    return np.real(np.asarray(control.acker(A.T, (C @ A).T, poles))).ravel()
 
 
 def _disturbance_model(period: float):
@@ -145,8 +226,9 @@ def model_observer(model: SymbolicModel, cfg: SensingConfig, period: float, q0) 
     with a disturbance state per joint for what the model lacks (friction, model error).
 
     Prediction: a = aba(q̂, q̇̂, τ) + d̂, q⁻ = q̂ + T q̇̂ + T²/2 a, q̇⁻ = q̇̂ + T a, d⁻ = d̂;
-    correction with the innovation q_meas − q⁻ and a gain (python-control ``place``) putting
-    the three error poles of each joint at the configured places. The nominal model is used
+    correction with the innovation q_meas − q⁻ and a gain (python-control ``acker``) putting
+    the three error poles of each joint at the configured places (the bandwidth form: a triple
+    pole at z = exp(−2π f T)). The nominal model is used
     rather than the NN's learned one: it lives in joint space where the encoders are and keeps
     the observer independent of the controller under test; the disturbance state removes the
     bias the unmodelled friction would otherwise cause.
@@ -155,8 +237,7 @@ def model_observer(model: SymbolicModel, cfg: SensingConfig, period: float, q0) 
     if cfg.observer_poles:
         poles = np.asarray(cfg.observer_poles, dtype=float)
     else:
-        z = np.exp(-2 * np.pi * cfg.observer_bandwidth_hz * period)
-        poles = np.array([z, z * 0.999, z * 0.998])  # distinct poles for place()
+        poles = np.full(3, np.exp(-2 * np.pi * cfg.observer_bandwidth_hz * period))  # triple pole
     L = observer_gain(period, poles)
     A, C = _disturbance_model(period)
     err_poles = np.linalg.eigvals(A - np.outer(L, C @ A))

@@ -1,19 +1,102 @@
-"""The ``ospnn`` command line: ``ospnn model``, ``ospnn simulate``, ``ospnn bench``.
+"""The ``ospnn`` command line, the only place arguments are parsed.
 
-Exit status: 0 on success, 2 on bad input (a configuration, model or pose error, printed as
-one line naming the offending value), 1 when a run diverged or a check failed.
+Commands: ``model``, ``simulate``, ``bench``, ``verify``, ``report``, ``native``, ``cache``
+(``ospnn <command> --help``); also ``python -m ospnn``.
+
+Exit status: 0 on success; 1 when a run diverged or a checked property fails (a result, printed
+as such); 2 on an expected error (:class:`ospnn.core.errors.OspnnError`: a configuration, model,
+scenario, region, output-path or build error), printed as one line
+``ospnn <command>: error: <message>`` naming the offending value, without a traceback.
+Output paths are checked before any long computation starts; so is the robot, for the
+commands that need its operational-space terms (exactly 6 joints).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from pathlib import Path
+
+from ospnn.core.errors import OspnnError, OutputPathError
+
+DEFAULT_REPORT = "out/report/ospnn-report.pdf"  # ospnn.reports.build.DEFAULT_OUT (kept light for --help)
+
+
+# ----------------------------------------------------------------------------- checks before work
+
+
+def _nearest_existing(path: Path) -> Path:
+    """``path`` or its closest ancestor that exists (the folder a mkdir -p would start in)."""
+    path = Path(os.path.abspath(path))
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _writable_folder(folder: Path, option: str, value: str) -> None:
+    if not folder.is_dir():
+        raise OutputPathError(f"{option} {value}: {folder} is a file, not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{option} {value}: cannot write in the folder {folder}")
+
+
+def output_folder(value: str, option: str) -> Path:
+    """Check that ``value`` is usable as an output folder (existing, or creatable); return it.
+
+    Creates nothing, so a command refused later leaves no folder behind.
+
+    Raises
+    ------
+    OutputPathError
+        ``value`` is an existing file, or the closest existing ancestor is a file or not
+        writable; the message names ``option`` and the path.
+    """
+    path = Path(value)
+    if path.exists() and not path.is_dir():
+        raise OutputPathError(f"{option} {value}: {path} exists and is a file, not a folder")
+    _writable_folder(_nearest_existing(path), option, value)
+    return path
+
+
+def output_file(value: str, option: str, *, create_parents: bool) -> Path:
+    """Check that ``value`` is usable as an output file; return it.
+
+    ``create_parents``: missing folders above it will be created (their closest existing
+    ancestor must be a writable folder); otherwise its folder must already exist.
+
+    Raises
+    ------
+    OutputPathError
+        ``value`` is an existing folder, its folder is missing (``create_parents=False``), a
+        file or not writable; the message names ``option`` and the path.
+    """
+    path = Path(value)
+    if path.is_dir():
+        raise OutputPathError(f"{option} {value}: {path} is a folder, not a file")
+    parent = Path(os.path.abspath(path)).parent
+    if not create_parents and not parent.exists():
+        raise OutputPathError(f"{option} {value}: the folder {parent} does not exist")
+    _writable_folder(_nearest_existing(parent), option, value)
+    return path
+
+
+def _require_six_joints(config) -> None:
+    """Refuse a robot without exactly 6 joints from its description alone (a URDF parse)."""
+    from ospnn.symbolic.description import load_description
+    from ospnn.symbolic.model import require_operational_space
+
+    description = load_description(config.model.robot, config.model.frame, config.friction)
+    require_operational_space(description)
+
+
+# ----------------------------------------------------------------------------- commands
 
 
 def _cmd_model(args) -> int:
     from ospnn.core.config import load_config
-    from ospnn.symbolic.summary import model_summary, format_summary
+    from ospnn.symbolic.summary import format_summary, model_summary
 
     config = load_config(args.config)
     summary = model_summary(robot=args.urdf, config=config)
@@ -24,26 +107,6 @@ def _cmd_model(args) -> int:
     return 0
 
 
-def _cmd_report(args) -> int:
-    from ospnn.reports import main_report
-
-    return main_report(args.config, args.out)
-
-
-def _cmd_verify(args) -> int:
-    from ospnn.analysis.verify import main_verify
-
-    return main_verify(args)
-
-
-def _cmd_native(args) -> int:
-    from ospnn.symbolic import native
-
-    binary = native.ensure_built()
-    print(binary)
-    return 0
-
-
 def _cmd_simulate(args) -> int:
     from ospnn.core.config import load_config
     from ospnn.sim.metrics import PAPER_TABLE1, PAPER_TABLE2, table1_text
@@ -51,40 +114,140 @@ def _cmd_simulate(args) -> int:
 
     overrides = {"sensing": {"estimator": args.estimator}} if args.estimator not in (None, "all") else None
     config = load_config(args.config, overrides)
+    out = output_folder(args.out, "--out")
+    _require_six_joints(config)
     controllers = ("id", "pdg", "nn") if args.controller == "all" else (args.controller,)
     realtime = config.sensing.estimator != "ideal" or args.estimator == "all"
     paper, title = (PAPER_TABLE2, "Table 2") if realtime else (PAPER_TABLE1, "Table 1")
     if args.estimator == "all":
-        result = run_realtime(config, REALTIME_ESTIMATORS, controllers, args.out)
-        summaries = result["estimators"]
+        result = run_realtime(config, REALTIME_ESTIMATORS, controllers, out)
+        summaries = result.estimators
     else:
-        summary, _ = run_study(config, controllers, args.out)
+        summary, _ = run_study(config, controllers, out)
         summaries = {config.sensing.estimator: summary}
     diverged = False
     for est, summary in summaries.items():
         label = f"{title} analogue" + (f", velocity estimator {est}" if realtime else "")
-        print(table1_text(summary["controllers"], paper, label))
-        vel = ", ".join(f"{c} {m['velocity_rms_error']:.4f}" for c, m in summary["controllers"].items())
+        print(table1_text(summary.controllers, paper, label))
+        vel = ", ".join(f"{c} {m.velocity_rms_error:.4f}" for c, m in summary.controllers.items())
         print(f"velocity RMS error (rad/s): {vel}")
-        diverged |= any(m["diverged"] for m in summary["controllers"].values())
-    print(f"outputs in {args.out}")
+        diverged |= summary.any_diverged
+    print(f"outputs in {out}")
     return 1 if diverged else 0
-
 
 
 def _cmd_bench(args) -> int:
     from ospnn.core.config import load_config
     from ospnn.sim.bench import format_bench, run_bench
 
-    result = run_bench(load_config(args.config))
-    print(json.dumps(result, indent=2) if args.json else format_bench(result))
+    config = load_config(args.config)
+    _require_six_joints(config)
+    result = run_bench(config)
+    print(json.dumps(result.to_dict(), indent=2) if args.json else format_bench(result))
     return 0
+
+
+def _cmd_verify(args) -> int:
+    from ospnn.analysis.verify import DEFAULT_SAMPLES, format_verify, run_verify, to_json, write_plots
+    from ospnn.core.cache import write_atomic
+    from ospnn.core.config import load_config
+
+    config = load_config(args.config)
+    json_path = output_file(args.json, "--json", create_parents=False) if args.json else None
+    out_dir = output_folder(args.out, "--out") if args.out else None
+    _require_six_joints(config)
+    result = run_verify(config, region=args.region,
+                        samples=DEFAULT_SAMPLES if args.samples is None else args.samples,
+                        seed=0 if args.seed is None else args.seed, keep_signals=True)
+    print(format_verify(result), end="")
+    if json_path:
+        write_atomic(json_path, to_json(result) + "\n")
+        print(f"JSON in {json_path}")
+    if out_dir:
+        paths = write_plots(result, out_dir)
+        print(f"plots in {out_dir}: {', '.join(p.name for p in paths)}")
+    if not result.holds:
+        for failure in result.failures:
+            print(f"ospnn verify: property fails: {failure}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _cmd_report(args) -> int:
+    from ospnn.core.config import load_config
+    from ospnn.reports.build import DEFAULT_OUT, _build, output_paths
+
+    config = load_config(args.config)
+    value = args.out or str(DEFAULT_OUT)
+    out = output_file(value, "--out", create_parents=True)
+    for kind, path in output_paths(out).items():  # the files and folders written beside the PDF
+        if kind in ("config", "data"):
+            output_file(str(path), f"--out {value}: the report's {kind} file", create_parents=True)
+        elif kind != "pdf":
+            output_folder(str(path), f"--out {value}: the report's {kind} folder")
+    _require_six_joints(config)
+    path, inputs = _build(config, out)
+    print(f"report: {path}")
+    print(f"configuration: {inputs.paths['config']}")
+    print(f"data: {inputs.paths['data']}")
+    diverged = [c for c, m in inputs.study.controllers.items() if m.diverged]
+    if diverged:
+        print(f"note: diverged runs: {', '.join(diverged)} (reported in the PDF)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _cmd_native(args) -> int:
+    from ospnn.symbolic import native
+
+    print(native.ensure_built())
+    return 0
+
+
+def cache_usage() -> dict:
+    """The cache folder and, per kind of entry (its top-level folders), entries and bytes."""
+    from ospnn.core.cache import cache_root
+
+    root = cache_root()
+    kinds = {}
+    for kind in sorted(p for p in root.iterdir() if p.is_dir()):
+        kinds[kind.name] = {"entries": sum(1 for _ in kind.iterdir()), "bytes": _tree_bytes(kind)}
+    return {"folder": str(root), "kinds": kinds, "total_bytes": sum(k["bytes"] for k in kinds.values())}
+
+
+def _tree_bytes(folder: Path) -> int:
+    total = 0
+    for dirpath, _, files in os.walk(folder):
+        for name in files:
+            try:
+                total += os.lstat(os.path.join(dirpath, name)).st_size
+            except FileNotFoundError:  # removed by a concurrent build meanwhile
+                pass
+    return total
+
+
+def _cmd_cache(args) -> int:
+    usage = cache_usage()
+    if args.json:
+        print(json.dumps(usage, indent=2))
+        return 0
+    print(f"cache folder: {usage['folder']}")
+    print(f"{'kind':<12}{'entries':>8}{'size (MiB)':>13}")
+    for kind, k in usage["kinds"].items():
+        print(f"{kind:<12}{k['entries']:>8}{k['bytes'] / 2**20:>13.1f}")
+    print(f"{'total':<12}{sum(k['entries'] for k in usage['kinds'].values()):>8}"
+          f"{usage['total_bytes'] / 2**20:>13.1f}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- parser
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ospnn",
         description="Operational-space NN adaptive motion control: models, simulation, analysis.",
+        epilog="exit status: 0 success, 1 a run diverged or a property fails, 2 bad input",
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -109,16 +272,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(run=_cmd_bench)
 
-    p = sub.add_parser("report", help="build the PDF report (default reports/out/ospnn-report.pdf)")
+    p = sub.add_parser("report", help=f"build the PDF report (default {DEFAULT_REPORT})")
     p.add_argument("--config", default=None, help="TOML configuration file or a shipped scenario name")
-    p.add_argument("--out", default=None, help="output PDF (default reports/out/ospnn-report.pdf)")
+    p.add_argument("--out", default=None,
+                   help=f"output PDF (default {DEFAULT_REPORT} in the current directory)")
     p.set_defaults(run=_cmd_report)
 
     p = sub.add_parser("verify", help="properties P1-P4, Lyapunov bounds (56-57), linear analyses")
     p.add_argument("--config", default=None, help="TOML configuration file or a shipped scenario name")
     p.add_argument("--region", default="default", choices=("default", "box"),
                    help="the tube the default trajectory sweeps, or a joint box away from singularities")
-    p.add_argument("--json", default=None, help="write the results as JSON to this file")
+    p.add_argument("--json", default=None, help="write the results as JSON to this file (its folder must exist)")
     p.add_argument("--out", default="out/verify", help="folder for the plots (default out/verify)")
     p.add_argument("--samples", type=int, default=None, help="samples of the region (default 2000)")
     p.add_argument("--seed", type=int, default=None, help="sampling seed (default 0)")
@@ -126,25 +290,24 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("native", help="build the native component now (otherwise built on first use)")
     p.set_defaults(run=_cmd_native)
+
+    p = sub.add_parser("cache", help="print the cache folder and its size per kind of entry")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON (bytes)")
+    p.set_defaults(run=_cmd_cache)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ospnn.core.config import ConfigError
-    from ospnn.symbolic import ModelError, ModelInputError, SingularPoseError
-    from ospnn.symbolic.native import NativeBuildError
-    from ospnn.sim.scenario import ScenarioError
-    from ospnn.codegen.pipeline import CodegenError
-
-    args = build_parser().parse_args(argv)
+    """Run one command; return its exit status (see the module docstring)."""
+    args = build_parser().parse_args(argv)  # a usage error exits 2 here, printed by argparse
     try:
         return args.run(args)
-    except (ConfigError, ModelError, ModelInputError, SingularPoseError, ScenarioError) as exc:
+    except OspnnError as exc:
         print(f"ospnn {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except (NativeBuildError, CodegenError) as exc:
-        print(f"ospnn {args.command}: build: {exc}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        print(f"ospnn {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -1,37 +1,51 @@
 """``ospnn report``: run (or reuse) everything the report needs and write one PDF.
 
 Inputs, in order: the model summary, the cross-checks against Pinocchio's numerics, the
-property verification (``ospnn.analysis.verify.run_verify``, optional), the simulation study
-(``ospnn.sim.study.run_study``), the real-time emulation (``ospnn.sim.study.run_realtime``, optional) and
-the benchmark (``ospnn.sim.bench.run_bench``). Optional inputs that are missing or fail make their
-section say "Not available: <reason>"; everything else failing is an error.
+property verification (:func:`ospnn.analysis.verify.run_verify`, optional), the simulation study
+(:func:`ospnn.sim.study.run_study`), the real-time emulation (:func:`ospnn.sim.study.run_realtime`,
+optional) and the benchmark (:func:`ospnn.sim.bench.run_bench`). An optional input that fails,
+or is not requested, becomes :class:`~ospnn.reports.inputs.Unavailable` and its section says
+"Not available: <reason>"; everything else failing is an error.
 
 Beside ``<name>.pdf`` the build writes ``<name>.config.toml`` (the full resolved
-configuration), ``<name>.data.json`` (every number in the report) and ``<name>-simulate/``
-(the study's summary.json, logs and quick-look figures).
+configuration), ``<name>.data.json`` (every number in the report), ``<name>-simulate/``
+(the study's summary.json, logs and quick-look figures) and ``<name>-realtime/`` (the
+emulation's).
 """
 
 from __future__ import annotations
 
 import datetime as _dt
-import inspect
 import json
 import shutil
-import sys
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import SimpleNamespace
+from typing import TypeVar
 
 import numpy as np
 
+from ospnn.analysis.verify import VerifyResult, run_verify
 from ospnn.core import progress
 from ospnn.core.cache import write_atomic
-from ospnn.core.config import Config, load_config, with_scenario
-from ospnn.reports.inputs import AUTO, REPO_ROOT, Optional_, config_toml, crosscheck, resolve, versions
+from ospnn.core.config import Config, with_scenario
+from ospnn.reports.inputs import Unavailable, config_toml, crosscheck, versions
+from ospnn.sim.bench import COMPILED_SECONDS, REFERENCE_SECONDS, BenchFigures, run_bench
+from ospnn.sim.compiled import RunResult
+from ospnn.sim.study import RealtimeComparison, StudySummary, run_realtime, run_study
+from ospnn.symbolic.description import RobotDescription
+from ospnn.symbolic.model import load_model
+from ospnn.symbolic.problem import CONTROLLERS
+from ospnn.symbolic.summary import model_summary
 
-DEFAULT_OUT = REPO_ROOT / "reports" / "out" / "ospnn-report.pdf"
+DEFAULT_OUT = Path("out") / "report" / "ospnn-report.pdf"
+"""Default output, relative to the current directory (like ``out/simulate`` and ``out/verify``)."""
 TITLE = "Operational-space NN adaptive motion control of the PUMA 560: ospnn report"
+OBSERVER_LABEL = "model-observer-restored-gains"
+"""The §4.2 label of the observer scenario with the NN gains it allows."""
+
+T = TypeVar("T")
 
 
 @dataclass
@@ -39,21 +53,35 @@ class ReportInputs:
     """Everything the sections render."""
 
     config: Config
+    """The configuration of the report."""
     date: str
+    """Build time (UTC), as printed."""
     versions: dict
+    """Component -> version (:func:`ospnn.reports.inputs.versions`)."""
     config_diffs: list
+    """(dotted key, "value (default)") for every value that differs from the defaults."""
     paths: dict
+    """The output files (:func:`output_paths`)."""
     model_summary: dict
+    """:func:`ospnn.symbolic.summary.model_summary`."""
+    description: RobotDescription
+    """The loaded robot (its Pinocchio model is what the parameter tables print)."""
     crosscheck: dict
-    study: dict
-    runs: dict
-    bench: dict
+    """:func:`ospnn.reports.inputs.crosscheck`."""
+    study: StudySummary
+    """The §4.1 study."""
+    runs: Mapping[str, RunResult]
+    """Its runs by controller id."""
+    bench: BenchFigures
+    """The benchmark."""
     bench_repeats: int
-    analysis: Optional_
-    realtime: Optional_
-    realtime_runs: dict = field(default_factory=dict)
-    """{estimator: {controller: run-like (t, e, diag)}} from the emulation's logs, when it wrote them."""
+    """Repeats of each compiled measurement."""
+    analysis: VerifyResult | Unavailable
+    """The property verification, or why it is missing."""
+    realtime: RealtimeComparison | Unavailable
+    """The §4.2 emulation, or why it is missing."""
     timings: dict = field(default_factory=dict)
+    """Stage -> wall time (s)."""
 
 
 def output_paths(out_pdf: Path) -> dict[str, Path]:
@@ -65,44 +93,6 @@ def output_paths(out_pdf: Path) -> dict[str, Path]:
         "simulate": out_pdf.with_name(out_pdf.stem + "-simulate"),
         "realtime": out_pdf.with_name(out_pdf.stem + "-realtime"),
     }
-
-
-def _accepts(fn, name: str) -> bool:
-    try:
-        return name in inspect.signature(fn).parameters
-    except (TypeError, ValueError):
-        return False
-
-
-OBSERVER_LABEL = "model-observer-restored-gains"
-
-
-def _call_verify(fn, config: Config):
-    """Call run_verify on the default region, with its time series for the plots when it offers them."""
-    return fn(config, keep_signals=True) if _accepts(fn, "keep_signals") else fn(config)
-
-
-def _call_realtime(fn, config: Config, out_dir: Path, extra: dict | None = None):
-    """Call run_realtime, asking for its logs in ``out_dir`` (and the extra configurations)
-    when it accepts those arguments."""
-    kwargs = {}
-    if _accepts(fn, "out_dir"):
-        kwargs["out_dir"] = out_dir
-    if extra and _accepts(fn, "extra"):
-        kwargs["extra"] = extra
-    return fn(config, **kwargs)
-
-
-def _load_runs(folder: Path, value: dict) -> dict:
-    """The logs (``<estimator>/<controller>.npz``) the emulation wrote, as run-like records."""
-    runs: dict = {}
-    for est in (value.get("estimators") or {}):
-        for log in sorted((folder / est).glob("*.npz")) if (folder / est).is_dir() else ():
-            with np.load(log) as z:
-                if {"t", "e", "diag"} <= set(z.files):
-                    runs.setdefault(est, {})[log.stem] = SimpleNamespace(t=z["t"], e=z["e"], diag=z["diag"])
-    order = {"id": 0, "pdg": 1, "nn": 2}
-    return {e: dict(sorted(r.items(), key=lambda kv: order.get(kv[0], 9))) for e, r in runs.items()}
 
 
 def _diffs(config: Config) -> list[tuple[str, str]]:
@@ -120,23 +110,27 @@ def _jsonable(obj):
         return obj.item()
     if isinstance(obj, Path):
         return str(obj)
-    return f"<{type(obj).__name__}>"  # runs, figures: not data
+    raise TypeError(f"report data: {type(obj).__name__} is not JSON data")
 
 
-def _strip(value):
-    """An optional input's dict without its run objects and figures (those are not data)."""
-    if isinstance(value, dict):
-        return {k: _strip(v) for k, v in value.items() if k not in ("runs", "figures") and not str(k).startswith("_")}
+def _optional(label: str, function: str, compute: Callable[[], T], timings: dict) -> T | Unavailable:
+    """Run an optional input; its own failure is reported in its section, not fatal."""
+    start = time.perf_counter()
+    try:
+        with progress.step(label):
+            value = compute()
+    except Exception as exc:  # noqa: BLE001 - any failure of the input is stated in the PDF
+        value = Unavailable.failed(function, exc)
+        progress.report(f"{label}: not available: {value.reason}")
+    timings[label] = time.perf_counter() - start
     return value
 
 
-def collect(config: Config, out_pdf: Path, *, bench_seconds, bench_repeats, bench, study, analysis, realtime,
-            crosscheck_states, controllers) -> ReportInputs:
-    from ospnn.sim.bench import run_bench
-    from ospnn.sim.study import run_study
-    from ospnn.symbolic.model import load_model
-    from ospnn.symbolic.summary import model_summary
-
+def collect(config: Config, out_pdf: Path, *, bench_seconds: tuple[float, float], bench_repeats: int,
+            bench: BenchFigures | None, study: tuple[StudySummary, Mapping[str, RunResult]] | None,
+            analysis: VerifyResult | Unavailable | None, realtime: RealtimeComparison | Unavailable | None,
+            crosscheck_states: int, controllers) -> ReportInputs:
+    """Run (or take) every input; see :func:`build_report` for the arguments."""
     paths = output_paths(out_pdf)
     timings: dict[str, float] = {}
 
@@ -151,28 +145,24 @@ def collect(config: Config, out_pdf: Path, *, bench_seconds, bench_repeats, benc
     model = load_model(config=config)
     checks = timed(f"cross-checks against Pinocchio ({crosscheck_states} states)",
                    lambda: crosscheck(model, crosscheck_states))
-    ana = resolve(analysis, "ospnn.analysis.verify", "run_verify", lambda fn: _call_verify(fn, config),
-                  "property verification")
-    if ana.seconds is not None:
-        timings["property verification"] = ana.seconds
+    if analysis is None:
+        analysis = _optional("property verification", "ospnn.analysis.verify.run_verify",
+                             lambda: run_verify(config, keep_signals=True), timings)
     if study is None:
         study_summary, runs = timed("simulation study (§4.1)",
                                     lambda: run_study(config, controllers, paths["simulate"]))
     else:
         study_summary, runs = study
-    runs_here = realtime is AUTO or callable(realtime)
-    if runs_here and paths["realtime"].is_dir():
-        shutil.rmtree(paths["realtime"])  # logs of an earlier build must not be mistaken for this one's
-    # §4.2 runs the realtime scenario (sensing and the gains it forces) over this configuration,
-    # then the observer scenario with the NN gains it allows
-    realtime_config = with_scenario(config, "realtime")
-    observer = {OBSERVER_LABEL: with_scenario(config, "realtime-observer")}
-    rt = resolve(realtime, "ospnn.sim.study", "run_realtime",
-                 lambda fn: _call_realtime(fn, realtime_config, paths["realtime"], observer),
-                 "real-time emulation")
-    if rt.seconds is not None:
-        timings["real-time emulation"] = rt.seconds
-    rt_runs = _load_runs(paths["realtime"], rt.value) if rt.available and runs_here else {}
+    if realtime is None:
+        if paths["realtime"].is_dir():
+            shutil.rmtree(paths["realtime"])  # logs of an earlier build must not sit beside this one's
+        # §4.2 runs the realtime scenario (sensing and the gains it forces) over this configuration,
+        # then the observer scenario with the NN gains it allows
+        realtime_config = with_scenario(config, "realtime")
+        observer = {OBSERVER_LABEL: with_scenario(config, "realtime-observer")}
+        realtime = _optional("real-time emulation", "ospnn.sim.study.run_realtime",
+                             lambda: run_realtime(realtime_config, out_dir=paths["realtime"], extra=observer),
+                             timings)
     if bench is None:
         bench = timed("benchmark", lambda: run_bench(config, bench_seconds[0], bench_seconds[1], bench_repeats))
     return ReportInputs(
@@ -182,16 +172,23 @@ def collect(config: Config, out_pdf: Path, *, bench_seconds, bench_repeats, benc
         config_diffs=_diffs(config),
         paths=paths,
         model_summary=summary,
+        description=model.description,
         crosscheck=checks,
         study=study_summary,
         runs=runs,
         bench=bench,
         bench_repeats=bench_repeats,
-        analysis=ana,
-        realtime=rt,
-        realtime_runs=rt_runs,
+        analysis=analysis,
+        realtime=realtime,
         timings=timings,
     )
+
+
+def _data(part: VerifyResult | RealtimeComparison | Unavailable) -> dict:
+    """An optional input as report data: its JSON structure, or why it is missing."""
+    if isinstance(part, Unavailable):
+        return {"not_available": part.reason}
+    return part.to_dict()
 
 
 def write_report(inp: ReportInputs) -> Path:
@@ -204,8 +201,9 @@ def write_report(inp: ReportInputs) -> Path:
     start = time.perf_counter()
     with progress.step("laying out the PDF"):
         flow, store = story(inp)
-        commit = inp.versions["ospnn commit"].split()[0][:10]
-        footer = f"ospnn report · configuration {inp.config.digest()} · commit {commit} · {inp.date}"
+        commit = inp.versions.get("ospnn commit")  # absent when not run from a checkout
+        build = f"commit {commit.split()[0][:10]}" if commit else f"ospnn {inp.versions.get('ospnn', '')}".strip()
+        footer = f"ospnn report · configuration {inp.config.digest()} · {build} · {inp.date}"
         pdf.render(flow, paths["pdf"], store, title=TITLE, footer=footer)
     inp.timings["PDF layout"] = time.perf_counter() - start
     data = {
@@ -215,10 +213,10 @@ def write_report(inp: ReportInputs) -> Path:
         "config_file": paths["config"],
         "model_summary": inp.model_summary,
         "crosscheck": inp.crosscheck,
-        "analysis": _strip(inp.analysis.value) if inp.analysis.available else {"not_available": inp.analysis.reason},
-        "study": inp.study,
-        "realtime": _strip(inp.realtime.value) if inp.realtime.available else {"not_available": inp.realtime.reason},
-        "bench": inp.bench,
+        "analysis": _data(inp.analysis),
+        "study": inp.study.to_dict(),
+        "realtime": _data(inp.realtime),
+        "bench": inp.bench.to_dict(),
         "timings_s": inp.timings,
     }
     write_atomic(paths["data"], json.dumps(data, indent=2, default=_jsonable))
@@ -226,12 +224,12 @@ def write_report(inp: ReportInputs) -> Path:
 
 
 def _build(config: Config | None = None, out_pdf: str | Path = DEFAULT_OUT, *,
-           bench_seconds: tuple[float, float] | None = None, bench_repeats: int = 3, bench: dict | None = None,
-           study: tuple[dict, dict] | None = None, analysis=AUTO, realtime=AUTO, crosscheck_states: int = 50,
+           bench_seconds: tuple[float, float] | None = None, bench_repeats: int = 3,
+           bench: BenchFigures | None = None, study: tuple[StudySummary, Mapping[str, RunResult]] | None = None,
+           analysis: VerifyResult | Unavailable | None = None,
+           realtime: RealtimeComparison | Unavailable | None = None, crosscheck_states: int = 50,
            controllers=None) -> tuple[Path, ReportInputs]:
-    from ospnn.sim.bench import COMPILED_SECONDS, REFERENCE_SECONDS
-    from ospnn.symbolic.problem import CONTROLLERS
-
+    """:func:`build_report`, also returning the collected inputs."""
     config = config if config is not None else Config()
     start = time.perf_counter()
     inp = collect(
@@ -246,55 +244,37 @@ def _build(config: Config | None = None, out_pdf: str | Path = DEFAULT_OUT, *,
 
 
 def build_report(config: Config | None = None, out_pdf: str | Path = DEFAULT_OUT, *,
-                 bench_seconds: tuple[float, float] | None = None, bench_repeats: int = 3, bench: dict | None = None,
-                 study: tuple[dict, dict] | None = None, analysis=AUTO, realtime=AUTO, crosscheck_states: int = 50,
+                 bench_seconds: tuple[float, float] | None = None, bench_repeats: int = 3,
+                 bench: BenchFigures | None = None,
+                 study: tuple[StudySummary, Mapping[str, RunResult]] | None = None,
+                 analysis: VerifyResult | Unavailable | None = None,
+                 realtime: RealtimeComparison | Unavailable | None = None, crosscheck_states: int = 50,
                  controllers=None) -> Path:
     """Build the report PDF; return its path.
 
-    ``config``: the configuration (default: the defaults). ``bench_seconds``: (compiled, Python
-    reference) simulated seconds of the benchmark (default ``ospnn.sim.bench``'s), ``bench_repeats`` its
-    repeats; ``bench`` / ``study``: precomputed results (``run_bench``'s dict, ``run_study``'s
-    (summary, runs)) to reuse instead of running. ``analysis`` / ``realtime``: ``AUTO`` (import
-    ``ospnn.analysis.verify.run_verify`` / ``ospnn.sim.study.run_realtime`` if present and run them), a
-    callable taking the configuration, the result dict itself, or ``None`` (not requested); a
-    missing or failing input makes its section say so. ``crosscheck_states``: random states of
-    the Pinocchio cross-check. ``controllers``: which controllers the study runs (default all).
+    Parameters
+    ----------
+    config : Config, optional
+        The configuration (default: the defaults).
+    out_pdf : path
+        The PDF; the other outputs go beside it (:func:`output_paths`).
+    bench_seconds : (float, float), optional
+        (compiled, Python reference) simulated seconds of the benchmark (default
+        :mod:`ospnn.sim.bench`'s); ``bench_repeats`` its repeats.
+    bench, study : optional
+        Precomputed results to reuse instead of running: :func:`~ospnn.sim.bench.run_bench`'s
+        :class:`BenchFigures`, :func:`~ospnn.sim.study.run_study`'s (summary, runs).
+    analysis, realtime : optional
+        ``None``: run :func:`~ospnn.analysis.verify.run_verify` (default region, with its time
+        series) / :func:`~ospnn.sim.study.run_realtime` (the ``realtime`` scenario and the
+        observer scenario) here; a :class:`VerifyResult` / :class:`RealtimeComparison`: use it;
+        an :class:`Unavailable` (e.g. ``Unavailable.not_requested("real-time emulation")``): its
+        section says so. A failing run becomes ``Unavailable`` with the exception.
+    crosscheck_states : int
+        Random states of the Pinocchio cross-check.
+    controllers : sequence of str, optional
+        Which controllers the study runs (default all).
     """
     return _build(config, out_pdf, bench_seconds=bench_seconds, bench_repeats=bench_repeats, bench=bench,
                   study=study, analysis=analysis, realtime=realtime, crosscheck_states=crosscheck_states,
                   controllers=controllers)[0]
-
-
-def main_report(config_path: str | None = None, out: str | None = None) -> int:
-    """``ospnn report [--config FILE] [--out FILE]``: build the PDF and print where it is.
-
-    Exit status 0 when written, 1 when written but a simulation run diverged, 2 on bad input.
-    """
-    from ospnn.core.config import ConfigError
-    from ospnn.sim.scenario import ScenarioError
-    from ospnn.symbolic import ModelError, ModelInputError, SingularPoseError
-
-    try:
-        config = load_config(config_path)
-        path, inp = _build(config, Path(out) if out else DEFAULT_OUT)
-    except (ConfigError, ModelError, ModelInputError, SingularPoseError, ScenarioError) as exc:
-        print(f"ospnn report: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"report: {path}")
-    print(f"configuration: {inp.paths['config']}")
-    print(f"data: {inp.paths['data']}")
-    diverged = [c for c, m in inp.study["controllers"].items() if m.get("diverged")]
-    if diverged:
-        print(f"note: diverged runs: {', '.join(diverged)} (reported in the PDF)", file=sys.stderr)
-        return 1
-    return 0
-
-
-if __name__ == "__main__":
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="python -m ospnn.reports.build", description=__doc__.splitlines()[0])
-    parser.add_argument("--config", default=None, help="TOML configuration file")
-    parser.add_argument("--out", default=None, help=f"output PDF (default {DEFAULT_OUT})")
-    args = parser.parse_args()
-    sys.exit(main_report(args.config, args.out))

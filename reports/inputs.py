@@ -1,23 +1,22 @@
 """What the report needs besides the study: versions, the configuration file, the Pinocchio
-cross-checks and the optional inputs (property verification, real-time emulation), guarded."""
+cross-checks, and :class:`Unavailable` for an optional input (property verification,
+real-time emulation) the report does not have."""
 
 from __future__ import annotations
 
-import importlib
 import importlib.metadata
-import json
-import math
 import platform
 import subprocess
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
 
 import numpy as np
 
 from ospnn.core.config import Config
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+SOURCE_DIR = Path(__file__).resolve().parent
+"""This module's own folder: ``reports/`` of a checkout, or ``ospnn/reports/`` when installed."""
 
 
 # ----------------------------------------------------------------------------- versions
@@ -38,17 +37,49 @@ def _dist_version(name: str) -> str:
         return "not installed"
 
 
+def source_commit(folder: Path = SOURCE_DIR) -> str | None:
+    """The git commit ospnn runs from, or ``None`` when it does not run from a checkout.
+
+    Only when ``folder`` (this module's own) is a tracked part of a git work tree whose
+    ``pyproject.toml`` names the project ``ospnn``: an installed copy (site-packages, even
+    one inside some checkout's ``.venv``) has no commit, and the commit of whatever repository
+    the current directory belongs to is not ours. Suffixed " (with uncommitted changes)" when
+    tracked files differ from it.
+    """
+    top = _run(["git", "-C", str(folder), "rev-parse", "--show-toplevel"])
+    if not top or _project_name(Path(top) / "pyproject.toml") != "ospnn":
+        return None
+    if _run(["git", "-C", str(folder), "ls-files", "--error-unmatch", "--", Path(__file__).name]) is None:
+        return None  # an untracked (installed, ignored) copy inside the work tree
+    commit = _run(["git", "-C", str(folder), "rev-parse", "HEAD"])
+    if commit is None:
+        return None
+    # read-only query: --no-optional-locks keeps git from refreshing the index
+    status = _run(["git", "-C", str(folder), "--no-optional-locks", "status", "--porcelain",
+                   "--untracked-files=no"])
+    return commit + " (with uncommitted changes)" if status else commit
+
+
+def _project_name(pyproject: Path) -> str | None:
+    try:
+        return tomllib.loads(pyproject.read_text()).get("project", {}).get("name")
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+
+
 def versions() -> dict[str, str]:
-    """The exact versions of everything that determines the numbers."""
-    commit = _run(["git", "rev-parse", "HEAD"], REPO_ROOT) or "unknown"
-    if commit != "unknown":
-        # read-only query: --no-optional-locks keeps git from refreshing the index
-        status = _run(["git", "--no-optional-locks", "status", "--porcelain", "--untracked-files=no"], REPO_ROOT)
-        if status:
-            commit += " (with uncommitted changes)"
+    """The exact versions of everything that determines the numbers.
+
+    ``"ospnn commit"`` is present only when ospnn runs from a git checkout of itself
+    (:func:`source_commit`); an installed copy is identified by ``"ospnn"`` (its version).
+    """
+    import ospnn
+
+    commit = source_commit()
     gcc = _run(["gcc", "-dumpfullversion", "-dumpversion"]) or "not found"
     return {
-        "ospnn commit": commit,
+        "ospnn": ospnn.__version__,
+        **({"ospnn commit": commit} if commit else {}),
         "python": platform.python_version(),
         "casadi": _dist_version("casadi"),
         "pin (Pinocchio)": _dist_version("pin"),
@@ -65,48 +96,9 @@ def versions() -> dict[str, str]:
 # ----------------------------------------------------------------------------- configuration
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            raise ValueError(f"cannot write non-finite {v!r} to TOML")
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)  # a JSON string is a valid TOML basic string
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
-def to_toml(data: dict, prefix: str = "") -> str:
-    """A nested dictionary of scalars and lists as TOML (tables after their scalars)."""
-    lines = []
-    tables = []
-    for key, value in data.items():
-        if isinstance(value, dict):
-            tables.append((key, value))
-        else:
-            lines.append(f"{key} = {_toml_value(value)}")
-    out = []
-    if lines:
-        if prefix:
-            out.append(f"[{prefix}]")
-        out += lines
-        out.append("")
-    for key, value in tables:
-        out.append(to_toml(value, f"{prefix}.{key}" if prefix else key))
-    return "\n".join(out)
-
-
 def config_toml(config: Config) -> str:
-    header = (
-        f"# ospnn resolved configuration, digest {config.digest()}\n"
-        "# Every value, defaults included; `ospnn report --config` this file to reproduce the report.\n\n"
-    )
-    return header + to_toml(config.to_dict())
+    """The resolved configuration as TOML, with its digest in a header (:meth:`Config.to_toml`)."""
+    return config.to_toml()
 
 
 # ----------------------------------------------------------------------------- cross-checks
@@ -193,69 +185,20 @@ def crosscheck(model, count: int = 50, seed: int = 0) -> dict:
 # ----------------------------------------------------------------------------- optional inputs
 
 
-class _Auto:
-    def __repr__(self) -> str:
-        return "AUTO"
+@dataclass(frozen=True)
+class Unavailable:
+    """An optional report input (the verification, the real-time emulation) that the report
+    does not have, and why: its section says "Not available: <reason>"."""
 
+    reason: str
+    """Why, in words (printed in the section and the discussion)."""
 
-AUTO = _Auto()
-"""Section input marker: import the producing function if it exists and run it."""
+    @classmethod
+    def not_requested(cls, label: str) -> Unavailable:
+        """``label`` was not asked for (e.g. ``build_report(realtime=Unavailable.not_requested(...))``)."""
+        return cls(f"{label} was not requested for this report")
 
-
-@dataclass
-class Optional_:
-    """An optional section input: its value, or the reason it is not available."""
-
-    value: Any = None
-    reason: str | None = None
-    seconds: float | None = None
-
-    @property
-    def available(self) -> bool:
-        return self.reason is None
-
-
-def locate(module: str, attribute: str) -> tuple[Callable | None, str | None]:
-    """``module.attribute`` if importable, else (None, why not)."""
-    try:
-        mod = importlib.import_module(module)
-    except ImportError as exc:
-        return None, f"{module} cannot be imported ({exc}); that part of the project has not landed"
-    fn = getattr(mod, attribute, None)
-    if fn is None:
-        return None, f"{module} has no {attribute}() yet; that part of the project has not landed"
-    return fn, None
-
-
-def resolve(spec, module: str, attribute: str, call: Callable[[Callable], Any], label: str) -> Optional_:
-    """Turn a section-input spec into a value or a reason.
-
-    ``spec`` is :data:`AUTO` (locate ``module.attribute`` and call it), a callable (call it),
-    ``None`` (not requested), or the input itself (a dict).
-    """
-    import time
-
-    from ospnn.core import progress
-
-    if spec is None:
-        return Optional_(reason=f"{label} was not requested for this report")
-    if spec is AUTO:
-        fn, why = locate(module, attribute)
-        if fn is None:
-            progress.report(f"{label}: not available: {why}")
-            return Optional_(reason=why)
-    elif callable(spec):
-        fn = spec
-    else:
-        return Optional_(value=spec)
-    start = time.perf_counter()
-    try:
-        with progress.step(label):
-            value = call(fn)
-    except Exception as exc:  # the input's own failure is reported in its section, not fatal
-        why = f"{module}.{attribute} raised {type(exc).__name__}: {exc}"
-        progress.report(f"{label}: not available: {why}")
-        return Optional_(reason=why, seconds=time.perf_counter() - start)
-    if not isinstance(value, dict):
-        return Optional_(reason=f"{module}.{attribute} returned {type(value).__name__}, not a dict")
-    return Optional_(value=value, seconds=time.perf_counter() - start)
+    @classmethod
+    def failed(cls, function: str, exc: BaseException) -> Unavailable:
+        """``function`` raised ``exc``."""
+        return cls(f"{function} raised {type(exc).__name__}: {exc}")

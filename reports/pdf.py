@@ -19,23 +19,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from pypdf import PdfReader, PdfWriter, Transformation  # noqa: E402
-from reportlab.lib import colors  # noqa: E402
-from reportlab.lib.enums import TA_CENTER  # noqa: E402
-from reportlab.lib.pagesizes import A4  # noqa: E402
-from reportlab.lib.styles import ParagraphStyle  # noqa: E402
-from reportlab.lib.units import cm  # noqa: E402
-from reportlab.pdfbase import pdfmetrics  # noqa: E402
-from reportlab.pdfbase.ttfonts import TTFont  # noqa: E402
-from reportlab.platypus import (  # noqa: E402
+from pypdf import PdfReader, PdfWriter, Transformation
+from reportlab.lib import colors
+from reportlab.lib.enums import TA_CENTER
+from reportlab.lib.pagesizes import A4
+from reportlab.lib.styles import ParagraphStyle
+from reportlab.lib.units import cm
+from reportlab.pdfbase import pdfmetrics
+from reportlab.pdfbase.ttfonts import TTFont
+from reportlab.platypus import (
     BaseDocTemplate, Flowable, Frame, KeepTogether, PageTemplate, Paragraph, Spacer, Table, TableStyle,
 )
-from reportlab.platypus.tableofcontents import TableOfContents  # noqa: E402
+from reportlab.platypus.tableofcontents import TableOfContents
 
-from ospnn.core.cache import write_atomic  # noqa: E402
+from ospnn.core.cache import write_atomic
 
 PAGE = A4
 MARGIN = 2.0 * cm
@@ -214,10 +211,11 @@ class FigureStore:
     placements: dict[str, Placement] = field(default_factory=dict)
 
     def add(self, key: str, fig) -> bytes:
-        with plt.rc_context({"pdf.fonttype": 42, "font.family": "DejaVu Sans"}):
+        """Render ``fig`` (a :class:`matplotlib.figure.Figure`) to vector PDF under ``key``."""
+        # TrueType text (type 42) stays selectable; the typeface is the text's
+        with matplotlib.rc_context({"pdf.fonttype": 42, "font.family": "DejaVu Sans"}):
             buf = io.BytesIO()
             fig.savefig(buf, format="pdf")
-        plt.close(fig)
         self.pdfs[key] = buf.getvalue()
         return self.pdfs[key]
 

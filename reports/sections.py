@@ -1,23 +1,29 @@
-"""The report's sections as platypus flowables, from the collected inputs."""
+"""The report's sections as platypus flowables, from the collected inputs (:class:`ReportInputs`).
+
+Rendering only: every number comes from the typed results (:class:`~ospnn.sim.study.StudySummary`,
+:class:`~ospnn.analysis.verify.VerifyResult`, ...); a missing optional input is an
+:class:`~ospnn.reports.inputs.Unavailable` and its section says so.
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from numbers import Real
 
 import numpy as np
+import pinocchio as pin
 from reportlab.lib.units import cm
 from reportlab.platypus import KeepTogether, PageBreak
 
 from ospnn.reports import figures as rfig
-from ospnn.symbolic.problem import CONTROLLER_NAMES, CONTROLLERS
 from ospnn.reports.discussion import discussion
+from ospnn.reports.inputs import Unavailable
 from ospnn.reports.pdf import (
     TEXT_WIDTH, FigureStore, _escape, bullet, contents, figure_block, not_available, para, plain, spacer, table,
 )
-from ospnn.sim.metrics import AXES, PAPER_TABLE1, PAPER_TABLE2
-
-ORDER = ("id", "pdg", "nn")
+from ospnn.sim.metrics import AXES, PAPER_TABLE2, AxisErrors, RunMetrics
+from ospnn.symbolic.problem import CONTROLLER_NAMES, CONTROLLERS
 
 
 def fmt(v, digits: int = 4) -> str:
@@ -96,8 +102,9 @@ def generic(rows: list[tuple[str, object]], header=("quantity", "value")) -> lis
     return out
 
 
-def _ctrls(controllers: dict) -> list[str]:
-    return [c for c in ORDER if c in controllers] + [c for c in controllers if c not in ORDER]
+def _ctrls(controllers: Mapping) -> list[str]:
+    """The controller ids present, in :data:`ospnn.symbolic.problem.CONTROLLERS` order."""
+    return [c for c in CONTROLLERS if c in controllers]
 
 
 # ----------------------------------------------------------------------------- 1. title
@@ -128,18 +135,72 @@ def title_section(inp) -> list:
         out.append(plain("Values that differ from the defaults:"))
         out.append(kv_table(diffs, ("key", "value (default)"), (0.5, 0.5)))
     else:
-        out.append(plain("The configuration is the default one (the paper's scenario)."))
+        out.append(plain("The configuration is the default one (ospnn's scenario: the paper gives no gains, "
+                         "rates or network sizes)."))
     return out
 
 
+
 # ----------------------------------------------------------------------------- 2. model
+
+NEGLIGIBLE = 1e-12
+"""Parameters below this magnitude are rounding residue of frame changes, printed as 0."""
 
 
 def _alpha(a: float) -> str:
     for k, text in ((0.5, "π/2"), (-0.5, "−π/2"), (1.0, "π"), (-1.0, "−π")):
         if abs(a - k * math.pi) < 1e-12:
             return text
-    return fmt(a)
+    return _param(a)
+
+
+def _param(v: float) -> str:
+    """A model parameter to 6 significant digits (the published sets have at most 5)."""
+    return fmt(0.0 if abs(v) < NEGLIGIBLE else float(v), 6)
+
+
+def _joint_kind(joint) -> str:
+    return joint.shortname().removeprefix("JointModel")
+
+
+def parameter_tables(description) -> list:
+    """The parameters the loaded model uses, from its Pinocchio model and drive data (any robot)."""
+    pm = description.pin_model
+    joints = range(1, pm.njoints)
+    out = [plain("Kinematics as loaded: each joint's placement in its parent joint's frame at q = 0 "
+                 "(translation, then the rotation as roll, pitch, yaw about x, y, z) and its type.")]
+    rows = []
+    for j in joints:
+        placement = pm.jointPlacements[j]
+        rpy = pin.rpy.matrixToRpy(placement.rotation)
+        rows.append([pm.names[j], pm.names[pm.parents[j]], _joint_kind(pm.joints[j]),
+                     *(_param(x) for x in placement.translation), *(_alpha(a) for a in rpy)])
+    out.append(table([["joint", "parent", "type", "x (m)", "y (m)", "z (m)", "roll (rad)", "pitch (rad)",
+                       "yaw (rad)"]], rows, numeric_from=3, font_size=7.5))
+    out.append(spacer())
+    out.append(plain("Inertial parameters as loaded: the body each joint moves (links rigidly attached "
+                     "merged), in the joint's frame: mass m, centre of mass c, inertia about the centre of mass; "
+                     f"magnitudes below {NEGLIGIBLE:g} printed as 0."))
+    rows = []
+    for j in joints:
+        body = pm.inertias[j]
+        inertia = np.asarray(body.inertia)
+        rows.append([pm.names[j], _param(body.mass), *(_param(x) for x in body.lever),
+                     *(_param(inertia[a, b]) for a, b in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)))])
+    out.append(table([["joint", "m (kg)", "c x (m)", "c y (m)", "c z (m)", "Ixx (kg m²)", "Iyy (kg m²)",
+                       "Izz (kg m²)", "Ixy (kg m²)", "Ixz (kg m²)", "Iyz (kg m²)"]], rows, font_size=7))
+    out.append(spacer())
+    fr = description.friction
+    out.append(plain("Limits and drives, joint side, as loaded (armature G² Jm on M's diagonal, friction (6) per "
+                     "joint: viscous G² B, Coulomb |G| Tc):"))
+    out.append(table([["joint", "min (deg)", "max (deg)", "armature (kg m²)", "G", "viscous (N m s/rad)",
+                       "Coulomb+ (N m)", "Coulomb− (N m)"]],
+                     [[name, fmt(math.degrees(lo)), fmt(math.degrees(hi)), fmt(float(arm)), fmt(float(gear)),
+                       fmt(float(visc)), fmt(float(cp)), fmt(float(cn))]
+                      for name, lo, hi, arm, gear, visc, cp, cn in zip(
+                          description.joint_names, description.lower, description.upper, description.armature,
+                          description.gear_ratio, fr.viscous, fr.coulomb_pos, fr.coulomb_neg)]))
+    return out
 
 
 def model_section(inp) -> list:
@@ -148,33 +209,7 @@ def model_section(inp) -> list:
     out.append(plain(f"Robot {s['robot']} from {s['urdf']}, end-effector frame '{s['frame']}', "
                      f"nq = nv = {s['nv']}. Dynamics are Pinocchio's own algorithms evaluated on CasADi SX symbols."))
     out.append(para("2.1 Parameters", "H2"))
-    if s["robot"] == "puma560":
-        from ospnn.symbolic.robots.make_puma560_urdf import DH, DRIVES, LINKS
-
-        out.append(plain("Kinematics, standard DH (Corke & Armstrong-Hélouvry 1994), "
-                         "T = Rz(q) Tz(d) Tx(a) Rx(α); the 0.67183 m pedestal is in d₁."))
-        out.append(table([["joint", "d (m)", "a (m)", "α (rad)", "q min (deg)", "q max (deg)"]],
-                         [[str(i), fmt(d), fmt(a), _alpha(al), fmt(lo), fmt(hi)]
-                          for i, (d, a, al, lo, hi) in enumerate(DH, 1)]))
-        out.append(spacer())
-        out.append(plain("Link inertial parameters, each in its own DH frame: centre of mass r, inertia about "
-                         "the centre of mass (no products of inertia in this set)."))
-        out.append(table([["link", "m (kg)", "r x (m)", "r y (m)", "r z (m)", "Ixx (kg m²)", "Iyy (kg m²)",
-                           "Izz (kg m²)"]],
-                         [[str(i), fmt(m), *(fmt(x) for x in r), *(fmt(x) for x in I)]
-                          for i, (m, r, I) in enumerate(LINKS, 1)]))
-        out.append(spacer())
-        out.append(plain("Drives, motor side: armature Jm, gear ratio G, viscous B, Coulomb Tc± (joint side: "
-                         "G² Jm, G² B, |G| Tc, below)."))
-        out.append(table([["joint", "Jm (kg m²)", "G", "B (N m s/rad)", "Tc+ (N m)", "Tc− (N m)"]],
-                         [[str(i), *(fmt(x) for x in drv)] for i, drv in enumerate(DRIVES, 1)]))
-        out.append(spacer())
-    out.append(plain("Joint side, as loaded (armature on M's diagonal, friction (6) per joint):"))
-    out.append(table([["joint", "min (deg)", "max (deg)", "armature (kg m²)", "G", "viscous (N m s/rad)",
-                       "Coulomb+ (N m)", "Coulomb− (N m)"]],
-                     [[j["name"], fmt(j["lower_deg"]), fmt(j["upper_deg"]), fmt(j["armature_kgm2"]),
-                       fmt(j["gear_ratio"]), fmt(j["viscous_Nms_per_rad"]), fmt(j["coulomb_pos_Nm"]),
-                       fmt(j["coulomb_neg_Nm"])] for j in s["joints"]]))
+    out += parameter_tables(inp.description)
     fr = inp.config.friction
     out.append(plain(f"Project assumptions (not in the published set): stiction τ_sti = {fr.stiction_ratio:g} × "
                      f"Coulomb, Stribeck velocity {fr.stribeck_velocity:g} rad/s, sgn smoothed as "
@@ -196,7 +231,7 @@ def model_section(inp) -> list:
         ("native component build (s, when built)", t["native_build"]),
         ("native build peak compiler memory (MiB)", nb["peak_compiler_rss_mib"]),
         ("native build parallel jobs", nb["jobs"]),
-        *((f"native component built against {k}", v) for k, v in (nb.get("versions") or {}).items()),
+        *((f"native component built against {k}", v) for k, v in nb["versions"].items()),
     ], ("derivation fact", "value")))
     cc = inp.crosscheck
     out.append(para("2.3 Cross-checks against Pinocchio numerics", "H2"))
@@ -229,115 +264,85 @@ LYAPUNOV_MEANING = {
 }
 
 
-def _num(d: dict, key: str):
-    v = d.get(key)
-    return float(v) if isinstance(v, Real) and not isinstance(v, bool) else None
-
-
 def analysis_section(inp, store: FigureStore) -> list:
     out = [para("3 Property verification and Lyapunov bounds", "H1")]
-    a = inp.analysis
-    if not a.available:
-        out.append(not_available(a.reason))
+    res = inp.analysis
+    if isinstance(res, Unavailable):
+        out.append(not_available(res.reason))
         return out
-    res = a.value
-    props = res.get("properties") or {}
     out.append(para("3.1 Properties P1–P4", "H2"))
-    if props:
-        region = res.get("region")
-        if region is not None:
-            if isinstance(region, dict):
-                out.append(plain(f"Region '{region.get('name', '')}': {region.get('note', '')}"))
-                out += generic(flatten({k: v for k, v in region.items() if k not in ("name", "note")}),
-                               ("region", "value"))
-            else:
-                out.append(plain(f"Region: {fmt(region)}"))
-        rows = []
-        extra = []
-        for p, v in props.items():
-            v = v if isinstance(v, dict) else {"value": v}
-            items = flatten({k: x for k, x in v.items() if k != "holds"})
-            detail = "; ".join(f"{k} = {fmt(x)}" for k, x in items if not _records(x))
-            extra += [(f"{p}: {k}", x) for k, x in items if _records(x)]
-            rows.append([p, fmt(v.get("holds")), detail])
-        out.append(table([["property", "holds", "evidence"]], rows, numeric_from=1, wrap_text=True,
-                         col_widths=[2.2 * cm, 1.6 * cm, TEXT_WIDTH - 3.8 * cm]))
-        out.append(spacer())
-        for name, recs in extra:
-            out += records_table(name, list(recs))
-    else:
-        out.append(not_available("the verification returned no 'properties'"))
+    region = res.region
+    out.append(plain(f"Region '{region.name}': {region.note}"))
+    out += generic(flatten({k: v for k, v in region.to_dict().items() if k not in ("name", "note")}),
+                   ("region", "value"))
+    rows = []
+    extra = []
+    for name, check in res.properties.items():
+        items = flatten({k: x for k, x in check.to_dict().items() if k != "holds"})
+        detail = "; ".join(f"{k} = {fmt(x)}" for k, x in items if not _records(x))
+        extra += [(f"{name}: {k}", x) for k, x in items if _records(x)]
+        rows.append([name, fmt(check.holds), detail])
+    out.append(table([["property", "holds", "evidence"]], rows, numeric_from=1, wrap_text=True,
+                     col_widths=[2.2 * cm, 1.6 * cm, TEXT_WIDTH - 3.8 * cm]))
+    out.append(spacer())
+    for name, recs in extra:
+        out += records_table(name, list(recs))
     out.append(para("3.2 Lyapunov bounds (55)–(57)", "H2"))
-    ly = res.get("lyapunov") or {}
-    if ly:
-        flat = flatten(ly)
-        series = {"t", "Z_tilde_norm"}
-        notes = [(k, v) for k, v in flat if isinstance(v, str) and len(v) > 24]
-        scalars = [(k, v) for k, v in flat if k not in series and (k, v) not in notes and not _records(v)]
-        rows = [[k, LYAPUNOV_MEANING.get(k, ""), fmt(v)] for k, v in scalars]
-        out.append(table([["quantity", "meaning", "value"]], rows, numeric_from=2, wrap_text=True,
-                         col_widths=[5.6 * cm, TEXT_WIDTH - 8.6 * cm, 3 * cm]))
-        for k, v in notes:
-            out.append(plain(f"{k}: {v}", "small"))
-        for k, v in flat:
-            if _records(v):
-                out += records_table(k, list(v))
-        nn = inp.runs.get("nn")
-        sig = res.get("_signals") if isinstance(res.get("_signals"), dict) else {}
-        zt = rs = None
-        if "t" in sig and "Z_tilde_norm" in sig:
-            zt = (np.asarray(sig["t"], float), np.asarray(sig["Z_tilde_norm"], float))
-        if "t" in sig and "r_norm" in sig:
-            rs = (np.asarray(sig["t"], float), np.asarray(sig["r_norm"], float))
-        if nn is not None or rs is not None:
-            fig = rfig.bounds_figure(nn, _num(ly, "br"), _num(ly, "ZM"), _num(ly, "bZ"), zt, rs)
-            caption = (("‖r‖ of the verification's NN run" if rs is not None else "‖r‖ of this report's NN run")
-                       + " against b_r (left, log scale); right: "
-                       + ("‖Z̃‖ = ‖Z − Ẑ‖ with the fitted ideal weights, against b_Z̃." if zt is not None else
-                          "the estimate ‖Ẑ‖ and the upper bound ‖Z̃‖ ≤ Z_M + ‖Ẑ‖ against b_Z̃ "
-                          "(the analysis returned no ‖Z̃‖ series)."))
-            out.append(figure_block(store, "bounds", fig, f"<b>Figure 3.1.</b> {caption}"))
-    else:
-        out.append(not_available("the verification returned no 'lyapunov' figures"))
-    lin = res.get("linear")
-    if lin:
-        out.append(para("3.3 Linear analysis", "H2"))
-        out += generic(flatten(lin) if isinstance(lin, dict) else [("linear", lin)])
-    rest = {k: v for k, v in res.items()
-            if k not in ("properties", "lyapunov", "linear", "region") and not k.startswith("_")}
-    if rest:
-        out.append(para("3.4 Further results of the verification", "H2"))
-        out += generic(flatten(rest))
+    ly = res.lyapunov
+    flat = flatten(ly.to_dict())
+    notes = [(k, v) for k, v in flat if isinstance(v, str) and len(v) > 24]
+    scalars = [(k, v) for k, v in flat if (k, v) not in notes and not _records(v)]
+    rows = [[k, LYAPUNOV_MEANING.get(k, ""), fmt(v)] for k, v in scalars]
+    out.append(table([["quantity", "meaning", "value"]], rows, numeric_from=2, wrap_text=True,
+                     col_widths=[5.6 * cm, TEXT_WIDTH - 8.6 * cm, 3 * cm]))
+    for k, v in notes:
+        out.append(plain(f"{k}: {v}", "small"))
+    for k, v in flat:
+        if _records(v):
+            out += records_table(k, list(v))
+    nn = inp.runs.get("nn")
+    if nn is not None or res.signals is not None:
+        caption = (("‖r‖ of the verification's NN run" if res.signals is not None else "‖r‖ of this report's NN run")
+                   + " against b_r (left, log scale); right: "
+                   + ("‖Z̃‖ = ‖Z − Ẑ‖ with the fitted ideal weights, against b_Z̃." if res.signals is not None else
+                      "the estimate ‖Ẑ‖ and the upper bound ‖Z̃‖ ≤ Z_M + ‖Ẑ‖ against b_Z̃ "
+                      "(the analysis returned no ‖Z̃‖ series)."))
+        out.append(figure_block(store, "bounds", rfig.bounds_figure(nn, ly, res.signals),
+                                f"<b>Figure 3.1.</b> {caption}"))
+    out.append(para("3.3 Linear analysis", "H2"))
+    out += generic(flatten(res.linear.to_dict()))
+    out.append(para("3.4 Further results of the verification", "H2"))
+    out += generic(flatten({"samples": res.samples, "seed": res.seed, "optimiser_starts": res.optimiser_starts,
+                            "holds": res.holds, "failures": list(res.failures)}))
     return out
 
 
 # ----------------------------------------------------------------------------- 4. simulation
 
 
-def vs_paper_table(controllers: dict, paper: dict) -> object:
+def vs_paper_table(controllers: Mapping[str, RunMetrics], paper: Mapping[str, AxisErrors]) -> object:
     """Per axis: ours whole run, ours last period, paper, for each controller (mm)."""
     ids = _ctrls(controllers)
     head1 = ["axis"]
     head2 = [""]
     spans = [((0, 0), (0, 1))]
     for i, c in enumerate(ids):
-        head1 += [CONTROLLER_NAMES.get(c, c), "", ""]
+        head1 += [CONTROLLER_NAMES[c], "", ""]
         head2 += ["ours, whole run", "ours, last period", "paper"]
         spans.append(((1 + 3 * i, 0), (3 + 3 * i, 0)))
     rows = []
     bold = []
-    ok = [c for c in ids if not controllers[c].get("diverged")]
+    ok = [c for c in ids if not controllers[c].diverged]
     for r, a in enumerate(AXES):
         row = [a.upper()]
         for c in ids:
             m = controllers[c]
-            p = (paper or {}).get(c, {}).get(a)
-            mark = " †" if m.get("diverged") else ""
-            row += [f"{m['max_abs_error_mm'][a]:.2f}{mark}", f"{m['steady_max_abs_error_mm'][a]:.2f}{mark}",
-                    "–" if p is None else f"{p:.1f}"]
+            mark = " †" if m.diverged else ""
+            row += [f"{m.max_abs_error_mm[a]:.2f}{mark}", f"{m.steady_max_abs_error_mm[a]:.2f}{mark}",
+                    f"{paper[c][a]:.1f}" if c in paper else "–"]
         rows.append(row)
         if ok:
-            best = min(ok, key=lambda c: controllers[c]["max_abs_error_mm"][a])
+            best = min(ok, key=lambda c: controllers[c].max_abs_error_mm[a])
             bold.append((1 + 3 * ids.index(best), r))
     w0 = 1.2 * cm
     w = (TEXT_WIDTH - w0) / (3 * len(ids))
@@ -345,50 +350,51 @@ def vs_paper_table(controllers: dict, paper: dict) -> object:
                  highlight=bold)
 
 
-def diverged_note(controllers: dict) -> str:
+def diverged_note(controllers: Mapping[str, RunMetrics]) -> str:
     """Caption text for diverged runs (their figures cover the run until it stopped)."""
-    notes = [f"{CONTROLLER_NAMES.get(c, c)} stopped at t = {m.get('t_end_s', float('nan')):.3f} s: "
-             f"{m.get('detail') or m.get('status')}" for c, m in controllers.items() if m.get("diverged")]
+    notes = [f"{CONTROLLER_NAMES[c]} stopped at t = {m.t_end_s:.3f} s: {m.detail or m.status}"
+             for c, m in controllers.items() if m.diverged]
     return (" † Diverged, values up to the stop: " + _escape("; ".join(notes)) + ".") if notes else ""
 
 
-def detail_table(controllers: dict, extra: tuple[tuple[str, str], ...] = ()) -> object:
-    ids = _ctrls(controllers)
+def detail_table(controllers: Mapping[str, RunMetrics], velocity: bool = False) -> object:
+    """RMS errors, orientation, simulated time and status per controller (and the velocity
+    estimate's RMS error with ``velocity``)."""
     rows = []
-    for c in ids:
+    for c in _ctrls(controllers):
         m = controllers[c]
-        row = [CONTROLLER_NAMES.get(c, c), *(f"{m['rms_error_mm'][a]:.2f}" for a in AXES),
-               f"{m['max_orientation_error_deg']:.3f}"]
-        row += [fmt(m.get(k)) for k, _ in extra]
-        row += [f"{m['t_end_s']:.2f}", m["status"]]
+        row = [CONTROLLER_NAMES[c], *(f"{m.rms_error_mm[a]:.2f}" for a in AXES), f"{m.max_orientation_error_deg:.3f}"]
+        if velocity:
+            row.append(fmt(m.velocity_rms_error))
+        row += [f"{m.t_end_s:.2f}", m.status]
         rows.append(row)
     head = ["controller", "RMS X (mm)", "RMS Y (mm)", "RMS Z (mm)", "max orient. (deg)",
-            *(label for _, label in extra), "simulated (s)", "status"]
+            *(("velocity RMS error (rad/s)",) if velocity else ()), "simulated (s)", "status"]
     return table([head], rows, wrap_text=False, font_size=7.5)
 
 
 def simulation_section(inp, store: FigureStore) -> list:
     st = inp.study
-    sc = st["scenario"]
+    sc = st.scenario
     tr = inp.config.trajectory
     out = [para("4 Simulation (§4.1)", "H1")]
     out.append(plain(
-        f"Circle of radius {sc['radius_m']:g} m, period {sc['period_s']:g} s, in the {sc['plane']} plane, centred "
-        f"at ({', '.join(f'{x:.4f}' for x in sc['centre_m'])}) m (the end-effector position at the centre "
+        f"Circle of radius {sc.radius_m:g} m, period {sc.period_s:g} s, in the {sc.plane} plane, centred "
+        f"at ({', '.join(f'{x:.4f}' for x in sc.centre_m)}) m (the end-effector position at the centre "
         f"configuration), constant orientation; speed ramp {tr.ramp_time:g} s. Inverse dynamics and PD + gravity "
         f"run {tr.duration:g} s, the NN controller {tr.nn_duration:g} s; controller at "
         f"{inp.config.simulation.control_rate:g} Hz, RK4 plant with {inp.config.simulation.substeps} steps per period, "
         f"friction {'on' if inp.config.friction.enabled else 'off'}. Largest cond(J) on the circle: "
-        f"{sc['max_jacobian_condition_on_circle']:.1f}."))
+        f"{sc.max_jacobian_condition_on_circle:.1f}."))
     out.append(para("4.1 Table 1: maximum position error", "H2"))
     out.append(KeepTogether([
-        vs_paper_table(st["controllers"], st.get("paper_table1_mm") or PAPER_TABLE1),
+        vs_paper_table(st.controllers, st.paper_table1_mm),
         para("<b>Table 1 analogue.</b> Maximum absolute position error per axis (mm): ours over the whole run, "
              "ours over the last full period (steady state), and the paper's Table 1; bold: the smallest of ours "
-             "per axis." + diverged_note(st["controllers"]), "caption"),
+             "per axis." + diverged_note(st.controllers), "caption"),
     ]))
     out.append(KeepTogether([
-        detail_table(st["controllers"]),
+        detail_table(st.controllers),
         para("RMS position error per axis over the whole run, maximum orientation error (rotation-vector norm), "
              "simulated time reached and run status.", "caption"),
     ]))
@@ -409,27 +415,25 @@ def simulation_section(inp, store: FigureStore) -> list:
 def realtime_section(inp, store: FigureStore) -> list:
     out = [para("5 Real-time emulation (§4.2)", "H1")]
     rt = inp.realtime
-    if not rt.available:
+    if isinstance(rt, Unavailable):
         out.append(not_available(rt.reason))
         return out
-    res = rt.value
-    paper = res.get("paper_table2_mm") or PAPER_TABLE2
-    estimators = {k: v for k, v in (res.get("estimators") or {}).items() if isinstance(v, dict)}
+    estimators = rt.estimators
     if not estimators:
         out.append(not_available("the real-time emulation returned no estimators"))
         return out
+    paper = rt.paper_table2_mm
     out.append(plain("The controllers see only sampled joint positions; joint velocity comes from the estimator "
                      "named in each table (the paper's real-time experiment used backward differences with a "
                      "low-pass filter and had to lower Kv). Paper's Table 2 values are from the real PUMA 560."))
-    sensing = {est: (entry.get("config") or {}).get("sensing") for est, entry in estimators.items()}
-    if all(isinstance(v, dict) for v in sensing.values()):
-        out.append(para("5.1 Sensing settings", "H2"))
-        keys = list(next(iter(sensing.values())))
-        rows = [[k, *(fmt(sensing[e].get(k)) for e in estimators)] for k in keys]
-        out.append(table([["sensing setting", *estimators]], rows, numeric_from=1, font_size=7.5))
+    out.append(para("5.1 Sensing settings", "H2"))
+    sensing = {est: entry.config["sensing"] for est, entry in estimators.items()}
+    keys = list(next(iter(sensing.values())))
+    rows = [[k, *(fmt(sensing[e][k]) for e in estimators)] for k in keys]
+    out.append(table([["sensing setting", *estimators]], rows, numeric_from=1, font_size=7.5))
     n = 2
     for est, entry in estimators.items():
-        ctrls = entry.get("controllers") or {}
+        ctrls = entry.controllers
         out.append(para(f"5.{n} Table 2 analogue: velocity from {est}", "H2"))
         n += 1
         if not ctrls:
@@ -442,23 +446,22 @@ def realtime_section(inp, store: FigureStore) -> list:
                  "caption"),
         ]))
         out.append(KeepTogether([
-            detail_table(ctrls, (("velocity_rms_error", "velocity RMS error (rad/s)"),)),
+            detail_table(ctrls, velocity=True),
             para("RMS position error, maximum orientation error, RMS error of the velocity estimate over all "
                  "joints, simulated time reached and status.", "caption"),
         ]))
     rows = []
     for est, entry in estimators.items():
-        for c in _ctrls(entry.get("controllers") or {}):
-            m = entry["controllers"][c]
-            rows.append([est, CONTROLLER_NAMES.get(c, c), f"{max(m['max_abs_error_mm'].values()):.2f}",
-                         f"{max(m['steady_max_abs_error_mm'].values()):.2f}", fmt(m.get("velocity_rms_error")),
-                         m.get("status", "")])
+        for c in _ctrls(entry.controllers):
+            m = entry.controllers[c]
+            rows.append([est, CONTROLLER_NAMES[c], f"{m.max_abs_error_mm.largest():.2f}",
+                         f"{m.steady_max_abs_error_mm.largest():.2f}", fmt(m.velocity_rms_error), m.status])
     if rows:
         out.append(para(f"5.{n} Estimator comparison", "H2"))
         n += 1
         out.append(table([["estimator", "controller", "largest axis max (mm)", "largest axis, last period (mm)",
                            "velocity RMS error (rad/s)", "status"]], rows, numeric_from=2, font_size=7.5))
-    runs = inp.realtime_runs
+    runs = rt.runs
     if runs:
         head = para(f"5.{n} Figures", "H2")
         main = "diff-lpf" if "diff-lpf" in runs else next(iter(runs))
@@ -473,11 +476,6 @@ def realtime_section(inp, store: FigureStore) -> list:
         out.append(figure_block(store, "rt_errors", rfig.realtime_error_figure(runs),
                                 "<b>Figure 5.1.</b> Position error norm (m) against time (s) per velocity "
                                 "estimator and controller."))
-    figs = res.get("figures") or {}
-    items = figs.items() if isinstance(figs, dict) else enumerate(figs)
-    for i, (name, fig) in enumerate(items):
-        if hasattr(fig, "savefig"):
-            out.append(figure_block(store, f"rt_{i}", fig, f"<b>Real-time figure {i + 1}.</b> {_escape(str(name))}"))
     return out
 
 
@@ -488,13 +486,13 @@ def performance_section(inp, store: FigureStore) -> list:
     b = inp.bench
     out = [para("6 Performance", "H1")]
     out.append(plain(
-        f"Measured in this run: the compiled closed loop over {b['compiled_seconds_simulated']:g} s simulated (best "
+        f"Measured in this run: the compiled closed loop over {b.compiled_seconds_simulated:g} s simulated (best "
         f"of {inp.bench_repeats}), the pure-Python reference loop with Pinocchio numerics over "
-        f"{b['reference_seconds_simulated']:g} s, at {b['control_rate_hz']:g} Hz with {b['substeps']} RK4 steps per "
-        f"period. The plant alone takes {b['plant_rk4_step_us']:.2f} µs per RK4 step."))
-    rows = [[CONTROLLER_NAMES.get(c, c), f"{m['compiled_us_per_step']:.2f}", f"{m['compiled_real_time_factor']:.1f}",
-             f"{m['python_us_per_step']:.1f}", f"{m['python_real_time_factor']:.2f}", f"{m['speedup']:.1f}"]
-            for c, m in b["controllers"].items()]
+        f"{b.reference_seconds_simulated:g} s, at {b.control_rate_hz:g} Hz with {b.substeps} RK4 steps per "
+        f"period. The plant alone takes {b.plant_rk4_step_us:.2f} µs per RK4 step."))
+    rows = [[CONTROLLER_NAMES[c], f"{m.compiled_us_per_step:.2f}", f"{m.compiled_real_time_factor:.1f}",
+             f"{m.python_us_per_step:.1f}", f"{m.python_real_time_factor:.2f}", f"{m.speedup:.1f}"]
+            for c, m in b.controllers.items()]
     out.append(table([["controller", "compiled (µs/step)", "compiled (× real time)", "Python (µs/step)",
                        "Python (× real time)", "speed-up (×)"]], rows, font_size=7.5))
     out.append(spacer())
@@ -513,25 +511,28 @@ def performance_section(inp, store: FigureStore) -> list:
 def discussion_section(inp) -> list:
     out = [para("7 Discussion", "H1"),
            plain("Generated from the numbers above; nothing here is written by hand.", "small")]
-    sentences = discussion(inp.study, inp.realtime.value if inp.realtime.available else None,
-                           inp.analysis.value if inp.analysis.available else None, inp.bench,
-                           inp.study.get("paper_table1_mm") or PAPER_TABLE1, PAPER_TABLE2)
-    for name, opt in (("property verification", inp.analysis), ("real-time emulation", inp.realtime)):
-        if not opt.available:
-            sentences.append(f"No {name} results in this report ({opt.reason}).")
+    realtime = None if isinstance(inp.realtime, Unavailable) else inp.realtime
+    analysis = None if isinstance(inp.analysis, Unavailable) else inp.analysis
+    sentences = discussion(inp.study, realtime, analysis, inp.bench, inp.study.paper_table1_mm,
+                           realtime.paper_table2_mm if realtime is not None else PAPER_TABLE2)
+    for name, part in (("property verification", inp.analysis), ("real-time emulation", inp.realtime)):
+        if isinstance(part, Unavailable):
+            sentences.append(f"No {name} results in this report ({part.reason}).")
     for s in sentences:
         out.append(bullet(s))
     return out
 
 
 def story(inp) -> tuple[list, FigureStore]:
+    """The whole report as flowables, and its figures (drawn in the report's matplotlib style)."""
     store = FigureStore()
     flow = []
-    flow += title_section(inp)
-    flow += model_section(inp)
-    flow += analysis_section(inp, store)
-    flow += simulation_section(inp, store)
-    flow += realtime_section(inp, store)
-    flow += performance_section(inp, store)
-    flow += discussion_section(inp)
+    with rfig.style():
+        flow += title_section(inp)
+        flow += model_section(inp)
+        flow += analysis_section(inp, store)
+        flow += simulation_section(inp, store)
+        flow += realtime_section(inp, store)
+        flow += performance_section(inp, store)
+        flow += discussion_section(inp)
     return flow, store

@@ -15,35 +15,17 @@ import numpy as np
 
 from ospnn.codegen import controllers as ctl
 from ospnn.codegen.estimators import estimator_function, quantisation_resolution
-from ospnn.codegen.pipeline import BuiltLibrary, build_library, load_library
+from ospnn.codegen.pipeline import BuiltLibrary, CodegenError, build_library, load_library
 from ospnn.core import progress
 from ospnn.core.config import Config
+from ospnn.sim.interface import HEADER_NAME, LOOP
 from ospnn.sim.scenario import Scenario
 from ospnn.symbolic.problem import N_DIAG
 from ospnn.symbolic.model import SymbolicModel
 
 LOOP_SOURCE = Path(__file__).with_name("loop.c")
-STATUS = {0: "completed", 1: "non-finite value", 2: "joint-limit excursion", 3: "torque blow-up", 4: "out of memory"}
-
-
-class _Params(ctypes.Structure):
-    _fields_ = [
-        ("n_steps", ctypes.c_long), ("substeps", ctypes.c_int), ("decimation", ctypes.c_int),
-        ("n", ctypes.c_int), ("ns", ctypes.c_int), ("nse", ctypes.c_int), ("nd", ctypes.c_int),
-        ("dt", ctypes.c_double),
-        ("q_lo", ctypes.POINTER(ctypes.c_double)), ("q_hi", ctypes.POINTER(ctypes.c_double)),
-        ("limit_margin", ctypes.c_double), ("check_limits", ctypes.c_int),
-        ("tau_limit", ctypes.POINTER(ctypes.c_double)), ("blowup_torque", ctypes.c_double),
-        ("resolution", ctypes.POINTER(ctypes.c_double)), ("noise_std", ctypes.c_double),
-        ("noise_seed", ctypes.c_uint64), ("delay", ctypes.c_int),
-    ]
-
-
-class _Result(ctypes.Structure):
-    _fields_ = [
-        ("steps_done", ctypes.c_long), ("rows", ctypes.c_long), ("status", ctypes.c_int),
-        ("joint", ctypes.c_int), ("value", ctypes.c_double), ("t_stop", ctypes.c_double),
-    ]
+STATUS = LOOP.status_text
+"""Status code of the C loop -> its text (``"completed"``, ``"torque blow-up"``, ...)."""
 
 
 @dataclass
@@ -78,14 +60,8 @@ class RunResult:
 
 
 def split_log(rows: np.ndarray, n: int) -> dict[str, np.ndarray]:
-    """Columns of the C loop's log rows by name."""
-    c = 0
-    out = {}
-    for name, width in (("t", 1), ("q", n), ("dq", n), ("dq_hat", n), ("x", 3), ("xd", 3), ("e", 6), ("tau", n),
-                        ("diag", N_DIAG)):
-        out[name] = rows[:, c] if width == 1 else rows[:, c:c + width]
-        c += width
-    return out
+    """Columns of the C loop's log rows (N, width) by name, as :data:`ospnn.sim.interface.LOOP` lays them out."""
+    return LOOP.split(rows, n, N_DIAG)
 
 
 @dataclass(frozen=True)
@@ -108,11 +84,42 @@ def build_loop(model: SymbolicModel, scenario: Scenario, config: Config, control
     h = period / config.simulation.substeps
     cf = ctl.controller_function(controller, model, scenario.circle, config)
     ef = estimator_function(model, config.sensing, period, scenario.q0)
-    functions = [ef.function, cf.function, ctl.plant_step(model, h), ctl.observe(model, scenario.circle)]
-    built = build_library(f"loop-{controller}-{ef.name}", functions, [LOOP_SOURCE])
-    lib = load_library(built)
-    lib.ospnn_simulate.restype = ctypes.c_int
+    observe = ctl.observe(model, scenario.circle)
+    functions = [ef.function, cf.function, ctl.plant_step(model, h), observe]
+    _check_log_widths(observe, cf.function, model.nv)
+    built = build_library(f"loop-{controller}-{ef.name}", functions, [LOOP_SOURCE, (HEADER_NAME, LOOP.header())])
+    lib = load_loop_library(built, model.nv)
     return CompiledLoop(controller, built, lib, cf.s0, ef.s0, quantisation_resolution(model, config.sensing))
+
+
+def load_loop_library(built: BuiltLibrary, n: int) -> ctypes.CDLL:
+    """Open a built loop, refuse it unless its C interface is :data:`LOOP` (for ``n`` joints),
+    and declare ``ospnn_simulate``'s signature to ctypes.
+
+    Raises
+    ------
+    CodegenError
+        The library cannot be loaded or was compiled with another interface.
+    """
+    lib = load_library(built)
+    LOOP.check(lib, str(built.library), n, N_DIAG)
+    dp = ctypes.POINTER(ctypes.c_double)
+    lib.ospnn_simulate.argtypes = [ctypes.POINTER(LOOP.params_type), dp, dp, dp, dp, dp, ctypes.c_long, dp, dp,
+                                   ctypes.POINTER(LOOP.result_type)]
+    lib.ospnn_simulate.restype = ctypes.c_int
+    return lib
+
+
+def _check_log_widths(observe, ctrl, n: int) -> None:
+    """The C loop writes observe's outputs and ctrl's ``diag`` straight into log columns of the
+    same names: their sizes must be the columns' widths."""
+    widths = {c.name: c.size(n, N_DIAG) for c in LOOP.log}
+    outputs = [(observe, observe.name_out(i), observe.numel_out(i)) for i in range(observe.n_out())]
+    outputs.append((ctrl, "diag", ctrl.numel_out(ctrl.index_out("diag"))))
+    for f, name, size in outputs:
+        if widths.get(name) != size:
+            raise CodegenError(f"{f.name()} output {name!r} has {size} numbers; the log column "
+                               f"{name!r} of sim/interface.py is {widths.get(name)} wide")
 
 
 def _ptr(a: np.ndarray):
@@ -132,8 +139,7 @@ def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, 
     s0 = np.ascontiguousarray(loop.s0 if s0 is None else s0, dtype=float)
     n_steps = int(round(duration * sim.control_rate))
     max_rows = n_steps // sim.log_decimation + 1
-    width = 1 + 3 * n + 12 + n + N_DIAG
-    log = np.zeros((max_rows, width))
+    log = np.zeros((max_rows, LOOP.log_width(n, N_DIAG)))
     s_final = np.zeros_like(s0)
     s_log = np.zeros((max_rows, s0.size)) if log_state else None
     lo, hi = np.ascontiguousarray(d.lower), np.ascontiguousarray(d.upper)
@@ -141,25 +147,25 @@ def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, 
     sensing = config.sensing
     resolution = np.ascontiguousarray(loop.resolution, dtype=float)
     se0 = np.ascontiguousarray(loop.se0, dtype=float)
-    params = _Params(
-        n_steps, sim.substeps, sim.log_decimation, n, s0.size, se0.size, N_DIAG, 1.0 / sim.control_rate,
-        _ptr(lo), _ptr(hi), sim.joint_limit_margin, int(sim.stop_at_joint_limits),
-        _ptr(tau_limit) if tau_limit is not None else None, sim.blowup_torque,
-        _ptr(resolution) if np.any(resolution > 0) else None, sensing.noise_std, sensing.noise_seed,
-        sensing.delay_samples,
+    params = LOOP.params_type(
+        n_steps=n_steps, substeps=sim.substeps, decimation=sim.log_decimation, n=n, ns=s0.size, nse=se0.size,
+        nd=N_DIAG, dt=1.0 / sim.control_rate, q_lo=_ptr(lo), q_hi=_ptr(hi), limit_margin=sim.joint_limit_margin,
+        check_limits=int(sim.stop_at_joint_limits), tau_limit=_ptr(tau_limit) if tau_limit is not None else None,
+        blowup_torque=sim.blowup_torque, resolution=_ptr(resolution) if np.any(resolution > 0) else None,
+        noise_std=sensing.noise_std, noise_seed=sensing.noise_seed, delay=sensing.delay_samples,
     )
-    result = _Result()
+    result = LOOP.result_type()
     q0 = np.ascontiguousarray(q0, dtype=float)
     dq0 = np.ascontiguousarray(dq0, dtype=float)
     t0 = time.perf_counter()
     loop.lib.ospnn_simulate(
-        ctypes.byref(params), _ptr(q0), _ptr(dq0), _ptr(s0), _ptr(se0), _ptr(log), ctypes.c_long(max_rows),
+        ctypes.byref(params), _ptr(q0), _ptr(dq0), _ptr(s0), _ptr(se0), _ptr(log), max_rows,
         _ptr(s_final), _ptr(s_log) if log_state else None, ctypes.byref(result),
     )
     wall = time.perf_counter() - t0
     status = STATUS[result.status]
     detail = ""
-    if result.status in (1, 2, 3):
+    if LOOP.statuses[result.status].names_joint:
         detail = (f"{status} at t = {result.t_stop:.4f} s: {d.joint_names[result.joint]} "
                   f"value {result.value:.6g}")
     cols = split_log(log[: result.rows], n)

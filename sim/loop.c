@@ -12,8 +12,13 @@
  *   ctrl(q, dq, t, s) -> (tau, s_next, diag)
  *   plant_step(q, dq, tau) -> (q_next, dq_next)
  *   observe(q, t) -> (x, xd, e)
- * Log row: t, q, dq, dq_hat, x, xd, e, tau (applied), diag (1 + 3n + 12 + n + nd numbers);
+ * Log row: t, q, dq, dq_hat, x, xd, e, tau (applied), diag, at the offsets of ospnn_loop.h;
  * when s_log is not NULL the controller state at the same instants goes there.
+ *
+ * ospnn_params, ospnn_result, the OSPNN_* statuses and the log layout come from ospnn_loop.h,
+ * which ospnn.sim.interface generates from the definition Python also builds its ctypes
+ * structures from; ospnn_interface*() report what this file was compiled with, for Python to
+ * compare at load time.
  */
 #include <math.h>
 #include <stdint.h>
@@ -21,37 +26,31 @@
 #include <string.h>
 
 #include "ospnn_generated.h"
+#include "ospnn_loop.h"
 
-enum { OSPNN_OK = 0, OSPNN_NONFINITE = 1, OSPNN_JOINT_LIMIT = 2, OSPNN_TORQUE = 3, OSPNN_NOMEM = 4 };
+/* What this library was compiled with, for the load-time check of ospnn.sim.interface. */
+int ospnn_interface(int64_t *params_size, int64_t *result_size, int64_t *layout_hash) {
+  *params_size = (int64_t)sizeof(ospnn_params);
+  *result_size = (int64_t)sizeof(ospnn_result);
+  *layout_hash = OSPNN_LAYOUT_HASH;
+  return 0;
+}
 
-typedef struct {
-  long n_steps;
-  int substeps;
-  int decimation;
-  int n;   /* joints */
-  int ns;  /* controller state size */
-  int nse; /* estimator state size */
-  int nd;  /* diagnostics size */
-  double dt;
-  const double *q_lo, *q_hi;
-  double limit_margin;
-  int check_limits;
-  const double *tau_limit; /* NULL: no saturation */
-  double blowup_torque;
-  const double *resolution; /* NULL: no quantisation */
-  double noise_std;
-  uint64_t noise_seed;
-  int delay; /* computation delay in samples */
-} ospnn_params;
+/* Field offsets; *n_params and *n_result: capacity in, field count out (at most capacity written). */
+void ospnn_interface_fields(int64_t *params, int64_t *n_params, int64_t *result, int64_t *n_result) {
+  static const size_t p[] = OSPNN_PARAMS_OFFSETS, r[] = OSPNN_RESULT_OFFSETS;
+  for (int i = 0; i < OSPNN_PARAMS_FIELDS && i < *n_params; ++i) params[i] = (int64_t)p[i];
+  for (int i = 0; i < OSPNN_RESULT_FIELDS && i < *n_result; ++i) result[i] = (int64_t)r[i];
+  *n_params = OSPNN_PARAMS_FIELDS;
+  *n_result = OSPNN_RESULT_FIELDS;
+}
 
-typedef struct {
-  long steps_done;
-  long rows;
-  int status;
-  int joint;    /* offending joint for status 1-3, -1 otherwise */
-  double value; /* offending value */
-  double t_stop;
-} ospnn_result;
+/* Offsets of the log columns, then the row width (at most `capacity` numbers); returns the column count. */
+int ospnn_log_offsets(int n, int nd, int64_t *out, int capacity) {
+  const long offsets[] = OSPNN_LOG_OFFSETS(n, nd);
+  for (int i = 0; i < OSPNN_LOG_COLUMNS + 1 && i < capacity; ++i) out[i] = offsets[i];
+  return OSPNN_LOG_COLUMNS;
+}
 
 typedef struct {
   casadi_int n_arg, n_res, n_iw, n_w;
@@ -105,17 +104,16 @@ void ospnn_gaussian(uint64_t seed, long count, double *out) {
 int ospnn_simulate(const ospnn_params *p, const double *q0, const double *dq0, const double *s0,
                    const double *se0, double *log_rows, long max_rows, double *s_final, double *s_log,
                    ospnn_result *out) {
-  const int n = p->n, width = 1 + 3 * n + 12 + n + p->nd, nbuf = p->delay + 1;
+  const int n = p->n, nd = p->nd, width = OSPNN_LOG_WIDTH(n, nd), nbuf = p->delay + 1;
   uint64_t rng = p->noise_seed;
   double *q = malloc(sizeof(double) * n), *dq = malloc(sizeof(double) * n);
   double *q2 = malloc(sizeof(double) * n), *dq2 = malloc(sizeof(double) * n);
   double *qm = malloc(sizeof(double) * n), *qh = malloc(sizeof(double) * n);
   double *dqh = malloc(sizeof(double) * n), *tau = malloc(sizeof(double) * n);
-  double *tau_cmd = malloc(sizeof(double) * n), *diag = malloc(sizeof(double) * (p->nd + 1));
+  double *tau_cmd = malloc(sizeof(double) * n), *diag = malloc(sizeof(double) * (nd + 1));
   double *line = calloc((size_t)n * nbuf, sizeof(double)); /* delay line of commanded torques */
   double *s = malloc(sizeof(double) * p->ns), *s2 = malloc(sizeof(double) * p->ns);
   double *se = malloc(sizeof(double) * (p->nse + 1)), *se2 = malloc(sizeof(double) * (p->nse + 1));
-  double obs[12];
   workspace wc, wp, wo, we;
   int ok = q && dq && q2 && dq2 && qm && qh && dqh && tau && tau_cmd && diag && line && s && s2 && se && se2;
   ok = ok && ws_init(&wc, ctrl_work) && ws_init(&wp, plant_step_work) && ws_init(&wo, observe_work) &&
@@ -185,17 +183,16 @@ int ospnn_simulate(const ospnn_params *p, const double *q0, const double *dq0, c
       double *row = log_rows + out->rows * width;
       wo.arg[0] = q;
       wo.arg[1] = &t;
-      wo.res[0] = obs;
-      wo.res[1] = obs + 3;
-      wo.res[2] = obs + 6;
+      wo.res[0] = row + OSPNN_LOG_X_OFFSET(n, nd);
+      wo.res[1] = row + OSPNN_LOG_XD_OFFSET(n, nd);
+      wo.res[2] = row + OSPNN_LOG_E_OFFSET(n, nd);
       observe(wo.arg, wo.res, wo.iw, wo.w, 0);
-      row[0] = t;
-      memcpy(row + 1, q, sizeof(double) * n);
-      memcpy(row + 1 + n, dq, sizeof(double) * n);
-      memcpy(row + 1 + 2 * n, dqh, sizeof(double) * n);
-      memcpy(row + 1 + 3 * n, obs, sizeof(double) * 12);
-      memcpy(row + 13 + 3 * n, tau, sizeof(double) * n);
-      memcpy(row + 13 + 4 * n, diag, sizeof(double) * p->nd);
+      row[OSPNN_LOG_T_OFFSET(n, nd)] = t;
+      memcpy(row + OSPNN_LOG_Q_OFFSET(n, nd), q, sizeof(double) * OSPNN_LOG_Q_WIDTH(n, nd));
+      memcpy(row + OSPNN_LOG_DQ_OFFSET(n, nd), dq, sizeof(double) * OSPNN_LOG_DQ_WIDTH(n, nd));
+      memcpy(row + OSPNN_LOG_DQ_HAT_OFFSET(n, nd), dqh, sizeof(double) * OSPNN_LOG_DQ_HAT_WIDTH(n, nd));
+      memcpy(row + OSPNN_LOG_TAU_OFFSET(n, nd), tau, sizeof(double) * OSPNN_LOG_TAU_WIDTH(n, nd));
+      memcpy(row + OSPNN_LOG_DIAG_OFFSET(n, nd), diag, sizeof(double) * OSPNN_LOG_DIAG_WIDTH(n, nd));
       if (s_log) memcpy(s_log + out->rows * p->ns, s, sizeof(double) * p->ns);
       out->rows++;
     }

@@ -1,6 +1,14 @@
-"""Table 1 figures from a run: maximum, steady-state and RMS position errors, in millimetres."""
+"""Table 1 figures from a run: maximum, steady-state and RMS position errors, in millimetres.
+
+:func:`run_metrics` turns one :class:`~ospnn.sim.compiled.RunResult` into a :class:`RunMetrics`;
+``RunMetrics.to_dict()`` is what ``summary.json`` holds per controller. :func:`table1_text`
+prints ours beside the paper's.
+"""
 
 from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -8,48 +16,136 @@ from ospnn.sim.compiled import RunResult
 from ospnn.symbolic.problem import CONTROLLER_NAMES, CONTROLLERS, DIAGNOSTICS, diag_index
 
 AXES = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class AxisErrors:
+    """One figure per Cartesian axis of the end-effector position (mm unless stated)."""
+
+    x: float
+    """Along the base x axis."""
+    y: float
+    """Along the base y axis."""
+    z: float
+    """Along the base z axis."""
+
+    @classmethod
+    def of(cls, values) -> AxisErrors:
+        """From a sequence of three numbers in :data:`AXES` order."""
+        x, y, z = (float(v) for v in values)
+        return cls(x, y, z)
+
+    def __getitem__(self, axis: str) -> float:
+        """The figure of ``axis`` ("x", "y" or "z")."""
+        if axis not in AXES:
+            raise KeyError(f"unknown axis {axis!r} (axes: {', '.join(AXES)})")
+        return getattr(self, axis)
+
+    def largest(self) -> float:
+        """The largest of the three."""
+        return max(self.x, self.y, self.z)
+
+    def to_dict(self) -> dict[str, float]:
+        return {a: self[a] for a in AXES}
+
+
 # The paper's Table 1 (simulation) and Table 2 (real time): maximum position error (mm).
-PAPER_TABLE1 = {
-    "id": {"x": 1.3, "y": 1.7, "z": 1.5},
-    "pdg": {"x": 12.5, "y": 25.0, "z": 6.0},
-    "nn": {"x": 0.7, "y": 2.2, "z": 1.3},
+PAPER_TABLE1: Mapping[str, AxisErrors] = {
+    "id": AxisErrors(1.3, 1.7, 1.5),
+    "pdg": AxisErrors(12.5, 25.0, 6.0),
+    "nn": AxisErrors(0.7, 2.2, 1.3),
 }
-PAPER_TABLE2 = {
-    "id": {"x": 2.5, "y": 2.5, "z": 2.5},
-    "pdg": {"x": 12.5, "y": 20.0, "z": 7.0},
-    "nn": {"x": 10.0, "y": 17.0, "z": 7.5},
+PAPER_TABLE2: Mapping[str, AxisErrors] = {
+    "id": AxisErrors(2.5, 2.5, 2.5),
+    "pdg": AxisErrors(12.5, 20.0, 7.0),
+    "nn": AxisErrors(10.0, 17.0, 7.5),
 }
 
 
-def _per_axis(values: np.ndarray) -> dict[str, float]:
-    return {a: float(v) for a, v in zip(AXES, values)}
+def paper_table_dict(table: Mapping[str, AxisErrors]) -> dict[str, dict[str, float]]:
+    """A paper table as JSON-ready ``{controller: {axis: mm}}``."""
+    return {c: v.to_dict() for c, v in table.items()}
 
 
-def run_metrics(run: RunResult, period: float) -> dict:
-    """Error figures of one run (mm, deg), the steady state being the last full period."""
+@dataclass(frozen=True)
+class RunMetrics:
+    """The error figures of one closed-loop run (one controller)."""
+
+    max_abs_error_mm: AxisErrors
+    """Maximum absolute position error per axis over the whole run (mm)."""
+    steady_max_abs_error_mm: AxisErrors
+    """Maximum absolute position error per axis over the last full period (mm); the whole
+    run when it is shorter than one period."""
+    rms_error_mm: AxisErrors
+    """RMS position error per axis over the whole run (mm)."""
+    max_orientation_error_deg: float
+    """Maximum norm of the rotation-vector orientation error (deg)."""
+    max_abs_torque_Nm: tuple[float, ...]
+    """Maximum absolute joint torque per joint (N m), shape (n,)."""
+    velocity_rms_error: float
+    """RMS over all joints and samples of the estimated minus the true joint velocity (rad/s);
+    0 with ideal sensing."""
+    diverged: bool
+    """The run stopped before its end (status other than "completed")."""
+    status: str
+    """The loop's status text ("completed", "torque blow-up", ...)."""
+    detail: str
+    """Why and where the run stopped (time, joint, value); empty when completed."""
+    t_end_s: float
+    """Simulated time reached (s)."""
+    wall_s: float
+    """Wall-clock time of the run (s)."""
+    final_weight_norms: Mapping[str, float] | None = None
+    """NN controller only: Frobenius norms of the final weights by diagnostic name
+    (``"W_M"``, ..., ``"V_f"``; dimensionless); ``None`` for the model-based controllers."""
+
+    def to_dict(self) -> dict:
+        """The JSON-ready record of ``summary.json``'s ``controllers.<id>``."""
+        out = {
+            "max_abs_error_mm": self.max_abs_error_mm.to_dict(),
+            "steady_max_abs_error_mm": self.steady_max_abs_error_mm.to_dict(),
+            "rms_error_mm": self.rms_error_mm.to_dict(),
+            "max_orientation_error_deg": self.max_orientation_error_deg,
+            "max_abs_torque_Nm": list(self.max_abs_torque_Nm),
+            "velocity_rms_error": self.velocity_rms_error,
+            "diverged": self.diverged,
+            "status": self.status,
+            "detail": self.detail,
+            "t_end_s": self.t_end_s,
+            "wall_s": self.wall_s,
+        }
+        if self.final_weight_norms is not None:
+            out["final_weight_norms"] = dict(self.final_weight_norms)
+        return out
+
+
+def run_metrics(run: RunResult, period: float) -> RunMetrics:
+    """Error figures of one run (mm, deg), the steady state being the last full period (``period``, s)."""
     e_mm = run.e[:, :3] * 1e3
     steady = run.t >= run.t[-1] - period - 1e-9
     if run.t[-1] < period:
         steady = np.ones_like(run.t, dtype=bool)
-    out = {
-        "max_abs_error_mm": _per_axis(np.max(np.abs(e_mm), axis=0)),
-        "steady_max_abs_error_mm": _per_axis(np.max(np.abs(e_mm[steady]), axis=0)),
-        "rms_error_mm": _per_axis(np.sqrt(np.mean(e_mm**2, axis=0))),
-        "max_orientation_error_deg": float(np.degrees(np.max(np.linalg.norm(run.e[:, 3:], axis=1)))),
-        "max_abs_torque_Nm": np.max(np.abs(run.tau), axis=0).tolist(),
-        "velocity_rms_error": float(np.sqrt(np.mean((run.dq_hat - run.dq) ** 2))),
-        "diverged": run.diverged,
-        "status": run.status,
-        "detail": run.detail,
-        "t_end_s": float(run.t_stop),
-        "wall_s": run.wall_s,
-    }
+    weights = None
     if run.controller == "nn":
-        out["final_weight_norms"] = {name: float(run.diag[-1, diag_index(name)]) for name in DIAGNOSTICS[:-1]}
-    return out
+        weights = {name: float(run.diag[-1, diag_index(name)]) for name in DIAGNOSTICS if name != "r"}
+    return RunMetrics(
+        max_abs_error_mm=AxisErrors.of(np.max(np.abs(e_mm), axis=0)),
+        steady_max_abs_error_mm=AxisErrors.of(np.max(np.abs(e_mm[steady]), axis=0)),
+        rms_error_mm=AxisErrors.of(np.sqrt(np.mean(e_mm**2, axis=0))),
+        max_orientation_error_deg=float(np.degrees(np.max(np.linalg.norm(run.e[:, 3:], axis=1)))),
+        max_abs_torque_Nm=tuple(float(v) for v in np.max(np.abs(run.tau), axis=0)),
+        velocity_rms_error=float(np.sqrt(np.mean((run.dq_hat - run.dq) ** 2))),
+        diverged=run.diverged,
+        status=run.status,
+        detail=run.detail,
+        t_end_s=float(run.t_stop),
+        wall_s=run.wall_s,
+        final_weight_norms=weights,
+    )
 
 
-def table1_text(controllers: dict, paper: dict = PAPER_TABLE1, title: str = "Table 1 analogue") -> str:
+def table1_text(controllers: Mapping[str, RunMetrics], paper: Mapping[str, AxisErrors] = PAPER_TABLE1,
+                title: str = "Table 1 analogue") -> str:
     """Our maximum position errors beside the paper's, per axis (whole run and steady state)."""
     ids = [c for c in CONTROLLERS if c in controllers]
     lines = [f"{title}: maximum position error (mm), ours (whole run / last period) vs paper"]
@@ -59,9 +155,9 @@ def table1_text(controllers: dict, paper: dict = PAPER_TABLE1, title: str = "Tab
         cells = []
         for c in ids:
             m = controllers[c]
-            cells.append(f"{m['max_abs_error_mm'][a]:8.2f} / {m['steady_max_abs_error_mm'][a]:6.2f} vs {paper[c][a]:5.1f}")
+            cells.append(f"{m.max_abs_error_mm[a]:8.2f} / {m.steady_max_abs_error_mm[a]:6.2f} vs {paper[c][a]:5.1f}")
         lines.append(f"{a.upper():<6}" + "".join(f"{cell:>30}" for cell in cells))
     for c in ids:
-        if controllers[c]["diverged"]:
-            lines.append(f"{CONTROLLER_NAMES[c]} diverged: {controllers[c]['detail']}")
+        if controllers[c].diverged:
+            lines.append(f"{CONTROLLER_NAMES[c]} diverged: {controllers[c].detail}")
     return "\n".join(lines)

@@ -14,9 +14,11 @@ import pinocchio as pin
 
 from ospnn.symbolic.trajectory import circle
 from ospnn.core.config import Config
-from ospnn.sim.compiled import STATUS, RunResult, split_log
+from ospnn.sim.compiled import STATUS, RunResult
+from ospnn.sim.interface import LOOP
 from ospnn.sim.scenario import Scenario
 from ospnn.symbolic.description import FrictionParameters, RobotDescription
+from ospnn.symbolic.friction import signed_level
 from ospnn.symbolic.problem import N_DIAG, NETWORKS, nn_initial_state, nn_layout
 
 
@@ -25,11 +27,8 @@ def friction_numpy(dq: np.ndarray, p: FrictionParameters) -> np.ndarray:
     if not p.enabled:
         return np.zeros_like(dq)
     s = np.tanh(dq / p.sign_smoothing_velocity) if p.sign_smoothing_velocity > 0 else np.sign(dq)
-
-    def level(pos, neg):
-        return (pos + neg) / 2 * s + (pos - neg) / 2 * s**2
-
-    return p.viscous * dq + level(p.coulomb_pos, p.coulomb_neg) + level(p.stiction_pos, p.stiction_neg) * np.exp(-p.decay * dq**2)
+    return (p.viscous * dq + signed_level(p.coulomb_pos, p.coulomb_neg, s)
+            + signed_level(p.stiction_pos, p.stiction_neg, s) * np.exp(-p.decay * dq**2))
 
 
 class _Robot:
@@ -190,7 +189,8 @@ def reference_run(d: RobotDescription, scenario: Scenario, config: Config, contr
             p_d, _, _ = circle(t, scenario.circle)
             p, R, _ = robot.pose_J(q)
             e = np.concatenate([p_d - p, pin.log3(scenario.circle.R_des @ R.T)])
-            rows.append(np.concatenate([[t], q, dq, dq, p, p_d, e, tau, diag]))
+            # ideal sensing: the controller saw the true velocity
+            rows.append(LOOP.row(d.nv, N_DIAG, t=t, q=q, dq=dq, dq_hat=dq, x=p, xd=p_d, e=e, tau=tau, diag=diag))
         t_stop = t
         if status or k == n_steps:
             break
@@ -204,6 +204,6 @@ def reference_run(d: RobotDescription, scenario: Scenario, config: Config, contr
             status, t_stop = 2, (k + 1) * dt
             break
     wall = time.perf_counter() - start
-    cols = split_log(np.array(rows), d.nv)
+    cols = LOOP.split(np.array(rows), d.nv, N_DIAG)
     return RunResult(controller=controller, status=STATUS[status], t_stop=t_stop, detail="",
                      s_final=s, wall_s=wall, meta={"reference": True}, **cols)

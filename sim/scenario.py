@@ -13,10 +13,11 @@ import numpy as np
 
 from ospnn.symbolic.trajectory import PLANE_AXES, Circle, circle
 from ospnn.core.config import Config
+from ospnn.core.errors import OspnnError
 from ospnn.symbolic.model import SymbolicModel
 
 
-class ScenarioError(ValueError):
+class ScenarioError(OspnnError, ValueError):
     """The configured trajectory cannot be tracked: unreachable or near-singular points."""
 
 
@@ -59,7 +60,13 @@ def make_circle(model: SymbolicModel, config: Config) -> Circle:
 
 
 def make_scenario(model: SymbolicModel, config: Config) -> Scenario:
-    """Build and check the scenario; raise :class:`ScenarioError` naming any bad point."""
+    """Build and check the scenario; raise :class:`ScenarioError` naming any bad point.
+
+    A robot without exactly 6 joints is refused first
+    (:class:`~ospnn.symbolic.model.OperationalSpaceError`): every controller works in the
+    operational space.
+    """
+    model.require_operational_space()
     c = make_circle(model, config)
     d = model.description
     q_seed = np.asarray(config.trajectory.centre_configuration, dtype=float)

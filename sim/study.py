@@ -1,10 +1,16 @@
-"""The paper's simulation study (section 4.1): run the controllers, write summary, logs, figures."""
+"""The paper's simulation study (section 4.1): run the controllers, write summary, logs, figures.
+
+:func:`run_study` returns a :class:`StudySummary` (``summary.json`` is its ``to_dict()``) and the
+runs; :func:`run_realtime` a :class:`RealtimeComparison` (``realtime.json``).
+"""
 
 from __future__ import annotations
 
-import dataclasses
+import io
 import json
 import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +20,7 @@ from ospnn.core.cache import write_atomic
 from ospnn.core.config import Config
 from ospnn.sim import figures
 from ospnn.sim.compiled import RunResult, simulate
-from ospnn.sim.metrics import PAPER_TABLE1, PAPER_TABLE2, run_metrics
+from ospnn.sim.metrics import PAPER_TABLE1, PAPER_TABLE2, AxisErrors, RunMetrics, paper_table_dict, run_metrics
 from ospnn.sim.scenario import make_scenario
 from ospnn.symbolic.model import load_model
 from ospnn.symbolic.problem import CONTROLLERS
@@ -22,71 +28,164 @@ from ospnn.symbolic.problem import CONTROLLERS
 REALTIME_ESTIMATORS = ("diff-lpf", "kalman", "model-observer")
 
 
-def run_study(config: Config, controllers=CONTROLLERS, out_dir: Path | None = None) -> tuple[dict, dict[str, RunResult]]:
+@dataclass(frozen=True)
+class StudyScenario:
+    """The tracked circle and the initial state of a study."""
+
+    centre_m: tuple[float, float, float]
+    """Centre of the circle in base coordinates (m), shape (3,)."""
+    radius_m: float
+    """Radius (m)."""
+    period_s: float
+    """Period of one revolution (s)."""
+    plane: str
+    """The plane of the circle ("xy", "yz" or "xz")."""
+    q0_rad: tuple[float, ...]
+    """Initial joint configuration, inverse kinematics of the start point (rad), shape (n,)."""
+    max_jacobian_condition_on_circle: float
+    """Largest cond(J) over the circle's inverse-kinematics solutions (dimensionless)."""
+
+    def to_dict(self) -> dict:
+        return {
+            "centre_m": list(self.centre_m),
+            "radius_m": self.radius_m,
+            "period_s": self.period_s,
+            "plane": self.plane,
+            "q0_rad": list(self.q0_rad),
+            "max_jacobian_condition_on_circle": self.max_jacobian_condition_on_circle,
+        }
+
+
+@dataclass(frozen=True)
+class StudySummary:
+    """The outcome of one simulation study: what ``summary.json`` holds."""
+
+    estimator: str
+    """The velocity estimator the controllers saw ("ideal" in the section 4.1 study)."""
+    controllers: Mapping[str, RunMetrics]
+    """Error figures per controller id, in :data:`ospnn.symbolic.problem.CONTROLLERS` order."""
+    scenario: StudyScenario
+    """The circle and the initial state."""
+    paper_table1_mm: Mapping[str, AxisErrors]
+    """The paper's Table 1: maximum position error per controller and axis in simulation (mm)."""
+    paper_table2_mm: Mapping[str, AxisErrors]
+    """The paper's Table 2: the same on the real robot (mm)."""
+    config_digest: str
+    """``Config.digest()`` of the configuration that ran."""
+    config: Mapping
+    """``Config.to_dict()`` of the configuration that ran (nested, JSON-ready)."""
+    wall_s_total: float
+    """Wall-clock time of the whole study, model loading included (s)."""
+
+    @property
+    def any_diverged(self) -> bool:
+        """Whether some controller's run stopped early."""
+        return any(m.diverged for m in self.controllers.values())
+
+    def to_dict(self) -> dict:
+        """The JSON-ready ``summary.json``."""
+        return {
+            "estimator": self.estimator,
+            "controllers": {c: m.to_dict() for c, m in self.controllers.items()},
+            "scenario": self.scenario.to_dict(),
+            "paper_table1_mm": paper_table_dict(self.paper_table1_mm),
+            "paper_table2_mm": paper_table_dict(self.paper_table2_mm),
+            "config_digest": self.config_digest,
+            "config": self.config,
+            "wall_s_total": self.wall_s_total,
+        }
+
+
+@dataclass(frozen=True)
+class RealtimeComparison:
+    """The section 4.2 comparison: one :class:`StudySummary` per velocity estimator (or label)."""
+
+    estimators: Mapping[str, StudySummary]
+    """Study per label: the estimator names, plus any extra configurations' labels."""
+    paper_table2_mm: Mapping[str, AxisErrors]
+    """The paper's Table 2 (mm)."""
+    config_digest: str
+    """Digest of the base configuration the variants were derived from."""
+    runs: Mapping[str, Mapping[str, RunResult]] = field(default_factory=dict, compare=False, repr=False)
+    """The runs behind each label's figures, ``{label: {controller: RunResult}}``, for plots
+    (not part of :meth:`to_dict`)."""
+
+    def to_dict(self) -> dict:
+        """The JSON-ready ``realtime.json``."""
+        return {
+            "estimators": {label: s.to_dict() for label, s in self.estimators.items()},
+            "paper_table2_mm": paper_table_dict(self.paper_table2_mm),
+            "config_digest": self.config_digest,
+        }
+
+
+def run_study(config: Config, controllers=CONTROLLERS,
+              out_dir: Path | None = None) -> tuple[StudySummary, dict[str, RunResult]]:
     """Simulate ``controllers`` on the configured circle; write outputs to ``out_dir`` if given.
 
-    Returns (summary, runs). ``summary`` is what ``summary.json`` holds: per controller under
-    ``controllers.<id>`` the error figures of :func:`ospnn.sim.metrics.run_metrics`, plus the
-    scenario, the paper's Table 1 and the resolved configuration.
+    Returns
+    -------
+    (StudySummary, dict)
+        The summary (``summary.json`` is its ``to_dict()``) and the runs by controller id.
     """
     t_start = time.perf_counter()
     model = load_model(config=config)
     scenario = make_scenario(model, config)
     runs = {c: simulate(model, scenario, config, c) for c in controllers}
-    summary = {
-        "estimator": config.sensing.estimator,
-        "controllers": {c: run_metrics(r, config.trajectory.period) for c, r in runs.items()},
-        "scenario": {
-            "centre_m": scenario.circle.centre.tolist(),
-            "radius_m": scenario.circle.radius,
-            "period_s": scenario.circle.period,
-            "plane": config.trajectory.plane,
-            "q0_rad": scenario.q0.tolist(),
-            "max_jacobian_condition_on_circle": scenario.max_condition,
-        },
-        "paper_table1_mm": PAPER_TABLE1,
-        "paper_table2_mm": PAPER_TABLE2,
-        "config_digest": config.digest(),
-        "config": config.to_dict(),
-        "wall_s_total": time.perf_counter() - t_start,
-    }
+    summary = StudySummary(
+        estimator=config.sensing.estimator,
+        controllers={c: run_metrics(r, config.trajectory.period) for c, r in runs.items()},
+        scenario=StudyScenario(
+            centre_m=tuple(float(v) for v in scenario.circle.centre),
+            radius_m=scenario.circle.radius,
+            period_s=scenario.circle.period,
+            plane=config.trajectory.plane,
+            q0_rad=tuple(float(v) for v in scenario.q0),
+            max_jacobian_condition_on_circle=scenario.max_condition,
+        ),
+        paper_table1_mm=PAPER_TABLE1,
+        paper_table2_mm=PAPER_TABLE2,
+        config_digest=config.digest(),
+        config=config.to_dict(),
+        wall_s_total=time.perf_counter() - t_start,
+    )
     if out_dir is not None:
         write_outputs(Path(out_dir), summary, runs)
     return summary, runs
 
 
 def run_realtime(config: Config, estimators=REALTIME_ESTIMATORS, controllers=CONTROLLERS,
-                 out_dir: Path | None = None, extra: dict[str, Config] | None = None) -> dict:
+                 out_dir: Path | None = None, extra: dict[str, Config] | None = None) -> RealtimeComparison:
     """The section 4.2 comparison: every controller under every velocity estimator.
 
     The controller gains are ``config``'s for every estimator; ``extra`` adds whole
-    configurations under their own labels (e.g. the observer with the gains it allows).
-    Returns ``{"estimators": {label: summary of run_study}, "paper_table2_mm": ...}``; with
+    configurations under their own labels (e.g. the observer with the gains it allows). With
     ``out_dir``, each one's outputs go to ``out_dir/<label>/`` and the whole comparison to
     ``out_dir/realtime.json``.
     """
-    result = {"estimators": {}, "paper_table2_mm": PAPER_TABLE2, "config_digest": config.digest()}
-    variants = {est: dataclasses.replace(config, sensing=dataclasses.replace(config.sensing, estimator=est))
+    variants = {est: config.updated({"sensing": {"estimator": est}})
                 for est in estimators}
     variants.update(extra or {})
+    summaries, runs = {}, {}
     for label, cfg in variants.items():
         progress.report(f"real-time emulation: {label} (velocity estimator {cfg.sensing.estimator})")
-        summary, _ = run_study(cfg, controllers, None if out_dir is None else Path(out_dir) / label)
-        result["estimators"][label] = summary
+        summaries[label], runs[label] = run_study(cfg, controllers, None if out_dir is None else Path(out_dir) / label)
+    result = RealtimeComparison(estimators=summaries, paper_table2_mm=PAPER_TABLE2, config_digest=config.digest(),
+                                runs=runs)
     if out_dir is not None:
-        write_atomic(Path(out_dir) / "realtime.json", json.dumps(result, indent=2))
+        write_atomic(Path(out_dir) / "realtime.json", json.dumps(result.to_dict(), indent=2))
     return result
 
 
-def write_outputs(out_dir: Path, summary: dict, runs: dict[str, RunResult]) -> None:
-    """summary.json, <controller>.npz logs, fig1_errors.png and fig2_nn_weights.png."""
+def write_outputs(out_dir: Path, summary: StudySummary, runs: dict[str, RunResult]) -> None:
+    """summary.json, <controller>.npz logs, fig1_errors.png and fig2_nn_weights.png, each atomically."""
     out_dir.mkdir(parents=True, exist_ok=True)
     for c, r in runs.items():
-        tmp = out_dir / f"{c}.tmp.npz"
-        np.savez_compressed(tmp, **r.arrays())
-        tmp.replace(out_dir / f"{c}.npz")
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **r.arrays())
+        write_atomic(out_dir / f"{c}.npz", buf.getvalue())
     figures.save(figures.error_figure(runs), out_dir / "fig1_errors.png")
     if "nn" in runs:
         figures.save(figures.weights_figure(runs["nn"]), out_dir / "fig2_nn_weights.png")
-    write_atomic(out_dir / "summary.json", json.dumps(summary, indent=2))
+    write_atomic(out_dir / "summary.json", json.dumps(summary.to_dict(), indent=2))
     progress.report(f"wrote {out_dir}/summary.json, logs and figures")

@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from ospnn.core.config import FrictionConfig
+from ospnn.core.errors import OspnnError
 
 ROBOTS_DIR = Path(__file__).parent / "robots"
 SHIPPED_ROBOTS = {"puma560": ROBOTS_DIR / "puma560.urdf"}
@@ -23,7 +24,7 @@ OSPNN_NAMESPACE = "https://ospnn.invalid/urdf-extensions"
 OSPNN_DRIVE_TAG = "ospnn:drive"  # <drive> in OSPNN_NAMESPACE, declared as xmlns:ospnn
 
 
-class ModelError(ValueError):
+class ModelError(OspnnError, ValueError):
     """The robot description (URDF file, frame name, drive data) is unusable."""
 
 
@@ -112,7 +113,10 @@ def load_description(
     """
     friction = friction or FrictionConfig()
     path = resolve_urdf(robot)
-    text = path.read_text()
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ModelError(f"{path}: cannot read the URDF file: {exc}") from exc
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:

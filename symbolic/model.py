@@ -11,8 +11,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import MappingProxyType
-from typing import Mapping
+from typing import Iterator, Mapping
 
 import casadi as ca
 import numpy as np
@@ -20,20 +19,41 @@ import numpy as np
 from ospnn.core import progress
 from ospnn.core.cache import building_entry, cache_root, content_key, verify_manifest, write_manifest
 from ospnn.core.config import Config, ModelConfig
+from ospnn.core.errors import OspnnError
 from ospnn.symbolic import native
-from ospnn.symbolic.description import RobotDescription, load_description
+from ospnn.symbolic.description import ModelError, RobotDescription, load_description
 from ospnn.symbolic.friction import friction_expression
 from ospnn.symbolic.operational import operational_terms, pose_error
 
 DERIVED_BY_NATIVE = ("M", "C", "g", "rnea", "aba", "fk", "J", "Jdot")
 DERIVATION_VERSION = 1  # bump when the meaning of a cached entry changes
+OPERATIONAL_FUNCTIONS = ("Mx", "Bx", "gx", "fx", "Mx_dot")
+"""The operational-space Functions, eqs. (2)-(5): they need a square J, i.e. exactly nv = 6."""
 
 
-class ModelInputError(ValueError):
+class ModelInputError(OspnnError, ValueError):
     """A numeric input (configuration, velocity, torque, ...) has the wrong shape or is not finite."""
 
 
-class SingularPoseError(ValueError):
+class OperationalSpaceError(ModelError, KeyError):
+    """The robot has no operational-space terms: they exist only for nv = 6 (square J).
+
+    Also a ``KeyError``, so ``model.functions.get("Mx")`` and ``"Mx" in model.functions`` keep
+    the mapping protocol (None, False) for such a robot.
+    """
+
+    def __init__(self, description: RobotDescription, needs: str):
+        self.robot, self.nv = description.name, description.nv
+        super().__init__(
+            f"robot {description.name!r} ({description.urdf_path}) has {description.nv} joints; "
+            f"{needs} exactly 6 (nv = 6), since Mx, Bx, gx, fx invert the 6 x nv Jacobian"
+        )
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0])
+
+
+class SingularPoseError(OspnnError, ValueError):
     """The Jacobian is (near) singular at the requested configuration."""
 
     def __init__(self, q: np.ndarray, condition: float, limit: float):
@@ -53,6 +73,9 @@ class SymbolicModel:
     Joint quantities have shape (nv,) (rad, rad/s, N m); operational quantities shape (6,):
     the end-effector origin's position/velocity (m, m/s) then orientation/angular velocity
     (rad, rad/s) in base axes; operational forces F are (N, N, N, N m, N m, N m).
+    The operational-space terms (:data:`OPERATIONAL_FUNCTIONS`) exist only for nv = 6; for
+    any other robot their accessors and ``functions`` lookups raise
+    :class:`OperationalSpaceError`.
     """
 
     description: RobotDescription
@@ -139,6 +162,13 @@ class SymbolicModel:
     def nv(self) -> int:
         return self.description.nv
 
+    def require_operational_space(self, needs: str = "the operational-space controllers need") -> None:
+        """Raise :class:`OperationalSpaceError` unless the robot has exactly 6 joints (nv = 6).
+
+        ``needs`` says what needs the terms, for the message ("the scenario needs").
+        """
+        require_operational_space(self.description, needs)
+
     def instruction_counts(self) -> dict[str, int]:
         """SX instruction count of each Function (a measure of expression size)."""
         return {name: int(f.n_instructions()) for name, f in self.functions.items()}
@@ -208,10 +238,50 @@ def load_model(
     }
     return SymbolicModel(
         description=description,
-        functions=MappingProxyType(functions),
+        functions=_Functions(functions, description),
         max_jacobian_condition=model_cfg.max_jacobian_condition,
         info=info,
     )
+
+
+def require_operational_space(description: RobotDescription,
+                              needs: str = "the operational-space controllers need") -> None:
+    """Raise :class:`OperationalSpaceError` unless ``description`` has exactly 6 joints.
+
+    Needs only the description (a URDF parse, milliseconds), so a command can refuse a robot
+    before deriving or simulating anything.
+    """
+    if description.nv != 6:
+        raise OperationalSpaceError(description, needs)
+
+
+class _Functions(Mapping):
+    """Read-only ``name -> casadi.Function`` mapping; looking up an operational-space term of a
+    robot that has none raises :class:`OperationalSpaceError` naming the robot and its nv."""
+
+    def __init__(self, functions: dict[str, ca.Function], description: RobotDescription):
+        self._functions = dict(functions)
+        self._description = description
+
+    def __getitem__(self, name: str) -> ca.Function:
+        try:
+            return self._functions[name]
+        except KeyError:
+            if name in OPERATIONAL_FUNCTIONS:
+                raise OperationalSpaceError(self._description, f"the operational-space term {name} needs") from None
+            raise
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._functions
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._functions)
+
+    def __len__(self) -> int:
+        return len(self._functions)
+
+    def __repr__(self) -> str:
+        return f"<functions of {self._description.name}: {', '.join(self._functions)}>"
 
 
 def _joint_space_functions(description: RobotDescription):

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from ospnn.core import progress
 from ospnn.core.cache import building_entry, cache_root, content_key, verify_manifest, write_manifest
+from ospnn.core.errors import OspnnError
 
 SOURCE_DIR = Path(__file__).parent / "native"
 TRANSLATION_UNITS = (
@@ -48,7 +49,7 @@ DEFINES = (
 OPT_FLAGS = ("-std=c++17", "-O1", "-w")
 
 
-class NativeBuildError(RuntimeError):
+class NativeBuildError(OspnnError, RuntimeError):
     """The native component could not be built or does not match the installed wheels."""
 
 

@@ -40,14 +40,33 @@ def operational_terms(q, dq, M, C, g, J, Jdot, tau_f) -> dict[str, ca.SX]:
 
 
 def rotation_log(R: ca.SX) -> ca.SX:
-    """Rotation vector (axis times angle, rad) of a rotation matrix, valid for angles < π."""
+    """Rotation vector (axis times angle θ ∈ [0, π], rad), shape (3, 1), of a 3x3 rotation matrix.
+
+    With w = vee(R − Rᵀ)/2 = sinθ · axis and cosθ = (tr R − 1)/2, θ = atan2(‖w‖, cosθ) is
+    accurate at every angle. The axis is taken two ways, chosen with ``if_else`` so that the
+    result stays one expression:
+
+    * cosθ ≥ 0 (θ ≤ π/2): (θ / sinθ) w, with the series 1 + θ²/6 of θ / sinθ near θ = 0;
+    * cosθ < 0: w loses the axis as θ → π (sinθ → 0), so the axis comes from the symmetric
+      part S = (R + Rᵀ)/2 = cosθ I + (1 − cosθ) axis axisᵀ: the column of S − cosθ I with the
+      largest diagonal entry (at least (1 − cosθ)/3, so never small) is a multiple of the axis,
+      normalised and signed so that axis · w ≥ 0.
+
+    At θ = π exactly w = 0 and the vector is defined only up to sign (both give R).
+    """
     w = ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]) / 2  # sinθ · axis
     s = ca.norm_2(w)
     c = (ca.trace(R) - 1) / 2
     theta = ca.atan2(s, c)
     # θ / sinθ, with its series near θ = 0 where both vanish
     ratio = ca.if_else(s < 1e-9, 1 + theta**2 / 6, theta / ca.fmax(s, 1e-300))
-    return ratio * w
+    # near π: axis axisᵀ ∝ S − cosθ I; take its column k with the largest diagonal entry
+    d = [R[i, i] - c for i in range(3)]
+    col = [ca.vertcat(*[d[k] if i == k else (R[i, k] + R[k, i]) / 2 for i in range(3)]) for k in range(3)]
+    column = ca.if_else(ca.logic_and(d[0] >= d[1], d[0] >= d[2]), col[0], ca.if_else(d[1] >= d[2], col[1], col[2]))
+    axis = column / ca.norm_2(column)
+    sign = ca.if_else(ca.dot(axis, w) < 0, -1, 1)
+    return ca.if_else(c >= 0, ratio * w, (sign * theta) * axis)
 
 
 def pose_error(pose: ca.SX, p_des: ca.SX, R_des: ca.SX) -> ca.SX:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import types
 
 import casadi as ca
 import numpy as np
@@ -12,9 +11,10 @@ import pytest
 
 from ospnn.analysis import linear, lyapunov, properties
 from ospnn.analysis.region import box_region, make_region
-from ospnn.analysis.verify import main_verify, run_verify, to_json, write_plots
+from ospnn.analysis.verify import GravityCheck, format_verify, run_verify, to_json, verdict, write_plots
 from ospnn.symbolic import problem
 from ospnn.core.config import Config
+from result_keys import VERIFY_JSON, key_paths
 
 
 @pytest.fixture(scope="module")
@@ -75,6 +75,9 @@ def test_region_touching_q5_zero_fails_p4_and_is_reported(setup):
     assert "cond(J)" in p4["failure"] and p4["max_condition_J"] > model.max_jacobian_condition
     assert region.describe(model, 100)["min_abs_q5"] == 0.0
     growth = properties.gravity_growth(model, scenario.q0)
+    # the typed check states the failure where the check found it
+    holds, failures = verdict({"P4": GravityCheck.from_record({**p4, "singularity_growth": growth})})
+    assert not holds and failures == (f"P4: {p4['failure']}",) and "cond(J) = " in failures[0]
     # approaching q5 = 0, Mx blows up (MM ~ 1/q5^2); for this PUMA model ||gx|| stays bounded
     # because g has no component along J's null direction at the wrist singularity ...
     wrist = growth["wrist_q5_to_0"]
@@ -177,9 +180,17 @@ def test_run_verify_layout_and_cli(setup, tmp_path):
     assert 0 <= ly["fraction_r_within_br"] <= 1 and ly["Kv_m"] == min(config.controllers.nn.kv)
     assert data["linear"]["id_loop"]["gain_margin_db"] > 0 and data["linear"]["kv_limits"]["vs_rate"]
     assert data["holds"] is True and data["failures"] == []
+    # the JSON keys are those of before the result was typed, and the typed parts are the JSON's numbers
+    assert key_paths(data) == VERIFY_JSON
+    assert result.holds is data["holds"] and list(result.failures) == data["failures"]
+    assert result.properties["P1"].Mm == data["properties"]["P1"]["Mm"]
+    assert result.properties["P4"].gM_at.q == tuple(data["properties"]["P4"]["gM_at"]["q"])
+    assert result.lyapunov.br == ly["br"] and result.lyapunov.fit_residuals["M"].rank == ly["fit_residuals"]["M"]["rank"]
+    assert result.linear.kv_limits.vs_rate == tuple((r["rate_hz"], r["kv_max"])
+                                                    for r in data["linear"]["kv_limits"]["vs_rate"])
+    assert len(result.signals.t) == len(result.signals.r_norm) > 100
+    text = format_verify(result)
+    assert f"gM = {result.properties['P4'].gM:.5g}" in text and "verdict: every property holds" in text
     paths = write_plots(result, tmp_path)
     assert all(p.stat().st_size > 1000 for p in paths) and len(paths) == 3
-    bad = tmp_path / "bad.toml"
-    bad.write_text("[controllers.nn]\nkappa = -1\n")
-    assert main_verify(types.SimpleNamespace(config=str(bad), region="default", json=None)) == 2
-    assert main_verify(types.SimpleNamespace(config=None, region="nowhere", json=None)) == 2
+    # the command line's refusals (bad configuration, region, output paths): tests/test_errors.py

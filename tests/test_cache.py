@@ -1,14 +1,19 @@
-"""The derivation cache: reused when warm, rebuilt when corrupt, never left half-written."""
+"""The cache: reused when warm, rebuilt when corrupt, never left half-written, and safe when
+several processes build or replace the same entry at once."""
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
 
 from conftest import QN
-from ospnn.core.cache import cache_root
+from ospnn.core.cache import building_entry, cache_root, verify_manifest, write_manifest
 from ospnn.symbolic import load_model, native
 
 
@@ -68,3 +73,118 @@ def test_native_component_rejects_an_unknown_frame(tmp_path):
 
     with pytest.raises(native.NativeBuildError, match="no frame named 'nope'"):
         native.run_derive(SHIPPED_ROBOTS["puma560"], "nope", [0.0] * 6, tmp_path)
+
+
+# ----------------------------------------------------------------------------- building_entry
+PAYLOAD = b"one content, whoever builds it\n" * 4096
+
+BUILDER = textwrap.dedent(
+    """
+    import json, sys, time
+    from pathlib import Path
+    from ospnn.core.cache import building_entry, verify_manifest, write_manifest
+
+    final, sync, who, count = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3], int(sys.argv[4])
+    payload = (sync / "payload.bin").read_bytes()
+    (sync / f"ready-{who}").touch()
+    deadline = time.monotonic() + 60
+    while len(list(sync.glob("ready-*"))) < count:  # a barrier: every builder starts together
+        if time.monotonic() > deadline:
+            sys.exit("barrier timed out")
+        time.sleep(0.001)
+    with building_entry(final) as tmp:
+        inside = [time.time()]
+        (tmp / "data.bin").write_bytes(payload)
+        time.sleep(0.4)  # long enough that the other builders are mid-build too
+        write_manifest(tmp, {"builder": who})
+        inside.append(time.time())
+    manifest = verify_manifest(final)
+    data = (final / "data.bin").read_bytes() if manifest else b""
+    print(json.dumps({"inside": inside, "valid": manifest is not None, "same": data == payload,
+                      "builder": manifest and manifest["builder"]}))
+    """
+)
+
+
+def _corrupt_entry(final):
+    final.mkdir(parents=True)
+    (final / "data.bin").write_bytes(PAYLOAD)
+    write_manifest(final, {"builder": "old"})
+    (final / "data.bin").write_bytes(b"bit rot")
+    assert verify_manifest(final) is None
+
+
+@pytest.mark.parametrize("builders, corrupt_before", [(2, False), (3, True)])
+def test_concurrent_builders_end_with_one_valid_entry(tmp_path, builders, corrupt_before):
+    """Real processes building the same entry at the same moment (onto nothing, or onto a
+    corrupt entry they all want to replace): every one ends seeing a valid entry with the one
+    content, one builder's copy is installed, and no temporary or stale folder is left."""
+    root, sync = tmp_path / "cache" / "codegen", tmp_path / "sync"
+    sync.mkdir()
+    (sync / "payload.bin").write_bytes(PAYLOAD)
+    final = root / "entry-0123456789abcdef"
+    if corrupt_before:
+        _corrupt_entry(final)
+    script = tmp_path / "builder.py"
+    script.write_text(BUILDER)
+    procs = [subprocess.Popen([sys.executable, str(script), str(final), str(sync), f"b{i}", str(builders)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for i in range(builders)]
+    reports = []
+    for p in procs:
+        out, err = p.communicate(timeout=120)
+        assert p.returncode == 0, err
+        reports.append(json.loads(out))
+    # the builds really overlapped in time: the latest start precedes the earliest finish
+    assert max(r["inside"][0] for r in reports) < min(r["inside"][1] for r in reports)
+    assert all(r["valid"] and r["same"] for r in reports), reports
+    installed = verify_manifest(final)
+    assert installed is not None and installed["builder"] in {f"b{i}" for i in range(builders)}
+    assert {r["builder"] for r in reports} == {installed["builder"]}  # every one saw the same copy
+    assert (final / "data.bin").read_bytes() == PAYLOAD
+    assert sorted(p.name for p in root.iterdir()) == [final.name]
+
+
+def test_corrupt_entry_is_replaced_and_a_valid_one_is_not(tmp_path):
+    final = tmp_path / "entry"
+    _corrupt_entry(final)
+    with building_entry(final) as tmp:
+        (tmp / "data.bin").write_bytes(PAYLOAD)
+        write_manifest(tmp, {"builder": "second"})
+    assert verify_manifest(final)["builder"] == "second"
+    assert (final / "data.bin").read_bytes() == PAYLOAD
+    inode = final.stat().st_ino
+    with building_entry(final) as tmp:
+        (tmp / "data.bin").write_bytes(PAYLOAD)
+        write_manifest(tmp, {"builder": "third"})
+    # the valid entry stayed, the very same folder; the third copy was discarded
+    assert verify_manifest(final)["builder"] == "second"
+    assert final.stat().st_ino == inode
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["entry"]
+
+
+def test_custom_validity_check_decides_replacement(tmp_path):
+    """A caller's own check: an entry it rejects is replaced even with an intact manifest."""
+    final = tmp_path / "entry"
+    final.mkdir()
+    (final / "version").write_text("1")
+    write_manifest(final, {})
+
+    def current(folder):
+        manifest = verify_manifest(folder)
+        return manifest if manifest and (folder / "version").read_text() == "2" else None
+
+    with building_entry(final, valid=current) as tmp:
+        (tmp / "version").write_text("2")
+        write_manifest(tmp, {})
+    assert (final / "version").read_text() == "2"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["entry"]
+
+
+def test_unfinished_build_is_refused_and_leaves_nothing(tmp_path):
+    """A builder that forgot its manifest does not install an entry that readers would reject."""
+    final = tmp_path / "entry"
+    with pytest.raises(RuntimeError, match="fails its own validity check"):
+        with building_entry(final) as tmp:
+            (tmp / "data.bin").write_bytes(PAYLOAD)
+    assert list(tmp_path.iterdir()) == []

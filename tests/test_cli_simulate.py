@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 
+import pytest
+from result_keys import BENCH_JSON, SUMMARY_JSON, key_paths
+
 from ospnn.cli import main
 
 SHORT = """
@@ -31,6 +34,7 @@ def test_simulate_writes_summary_logs_and_figures(tmp_path, capsys):
         # the printed table carries the same numbers as summary.json
         assert f"{m['max_abs_error_mm']['x']:8.2f}" in printed
     assert summary["config"]["trajectory"]["duration"] == 4.0
+    assert key_paths(summary) == SUMMARY_JSON  # the keys of before the results were typed
     assert (out / "fig1_errors.png").stat().st_size > 0 and (out / "fig2_nn_weights.png").is_file()
 
 
@@ -45,11 +49,17 @@ def test_simulate_bad_config_exits_2(tmp_path, capsys):
 def test_bench_json(capsys, monkeypatch):
     import ospnn.sim.bench as bench
 
-    monkeypatch.setattr(bench, "COMPILED_SECONDS", 1.0)
-    monkeypatch.setattr(bench, "REFERENCE_SECONDS", 0.05)
-    result = bench.run_bench(__import__("ospnn.core.config", fromlist=["Config"]).Config(), 1.0, 0.05, repeats=1)
-    assert result["plant_rk4_step_us"] > 0
+    # the command's measurement, shortened: 1 s compiled, 0.05 s Python reference, one repeat
+    monkeypatch.setattr(bench.run_bench, "__defaults__", (1.0, 0.05, 1))
+    assert main(["bench", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert key_paths(result) == BENCH_JSON  # the keys of before the figures were typed
+    assert result["plant_rk4_step_us"] > 0 and result["compiled_seconds_simulated"] == 1.0
     for c in ("id", "pdg", "nn"):
         m = result["controllers"][c]
         assert m["compiled_us_per_step"] > 0 and m["python_us_per_step"] > 0
         assert m["speedup"] == m["python_us_per_step"] / m["compiled_us_per_step"]
+        assert m["compiled_real_time_factor"] == pytest.approx(1e6 / (m["compiled_us_per_step"] * 1000.0))
+    assert main(["bench"]) == 0
+    table = capsys.readouterr().out
+    assert "plant alone:" in table and {"id", "pdg", "nn"} <= {line.split()[0] for line in table.splitlines()}

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ospnn.core.config import Config, FrictionConfig
 from ospnn.symbolic import load_model
@@ -65,3 +67,32 @@ def test_stiction_and_stribeck_decay(puma):
 def test_friction_can_be_disabled():
     m = load_model("puma560", config=Config(friction=FrictionConfig(enabled=False)))
     assert np.all(m.tau_f(np.full(6, 1.3)) == 0)
+
+
+def test_signed_level_endpoints_and_libraries_agree():
+    """level(1) = pos, level(-1) = -neg, level(0) = 0; numpy and CasADi give the same numbers."""
+    import casadi as ca
+
+    from ospnn.symbolic.friction import signed_level
+
+    pos, neg = np.abs(TC_POS), np.abs(TC_NEG)
+    np.testing.assert_allclose(signed_level(pos, neg, np.ones(6)), pos, rtol=1e-15)  # rounding of the halves
+    np.testing.assert_allclose(signed_level(pos, neg, -np.ones(6)), -neg, rtol=1e-15)
+    np.testing.assert_array_equal(signed_level(pos, neg, np.zeros(6)), np.zeros(6))
+    s_sym = ca.SX.sym("s", 6)
+    f = ca.Function("level", [s_sym], [signed_level(pos, neg, s_sym, ca)])
+    s = np.tanh(np.linspace(-3, 3, 6))
+    np.testing.assert_array_equal(np.array(f(s)).ravel(), signed_level(pos, neg, s))
+    # batched numpy input (N, 6), as the property checks use it
+    S = np.vstack([s, -s])
+    np.testing.assert_array_equal(signed_level(pos, neg, S)[1], signed_level(pos, neg, -s))
+
+
+@settings(max_examples=40, deadline=None)
+@given(dq=st.lists(st.floats(-3.0, 3.0), min_size=6, max_size=6))
+def test_reference_loop_friction_equals_the_symbolic_one(puma, dq):
+    """sim.reference.friction_numpy (numpy) and the model's CasADi tau_f: the same eq. (6)."""
+    from ospnn.sim.reference import friction_numpy
+
+    dq = np.array(dq)
+    np.testing.assert_allclose(friction_numpy(dq, puma.description.friction), puma.tau_f(dq), rtol=1e-14, atol=1e-15)

@@ -3,7 +3,8 @@
 Everything ospnn generates (the native derivation tool, derived CasADi Functions, generated C,
 compiled libraries, simulation results) lives under one cache folder, in entries named by a
 hash of everything that determines their content. An entry is built in a temporary sibling
-folder and renamed into place, so a crash never leaves a partial entry behind.
+folder and renamed into place (:func:`building_entry`), so a crash never leaves a partial
+entry behind and a reader never sees one half-written or half-deleted.
 
 The folder is ``$OSPNN_CACHE_DIR`` when set, else ``$XDG_CACHE_HOME/ospnn`` (default
 ``~/.cache/ospnn``).
@@ -12,13 +13,16 @@ The folder is ``$OSPNN_CACHE_DIR`` when set, else ``$XDG_CACHE_HOME/ospnn`` (def
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
 import hashlib
 import json
 import os
 import shutil
 import tempfile
+import uuid
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 
 def cache_root() -> Path:
@@ -51,23 +55,81 @@ def file_digest(path: Path) -> str:
 
 
 @contextlib.contextmanager
-def building_entry(final: Path) -> Iterator[Path]:
-    """Yield a temporary folder to fill; on success rename it to ``final`` atomically.
+def building_entry(final: Path, valid: Callable[[Path], object | None] | None = None) -> Iterator[Path]:
+    """Yield a temporary folder to fill; on success install it as ``final`` without ever
+    showing a reader a half-written or half-deleted entry.
 
-    If ``final`` appeared meanwhile (another process built it) the new copy is discarded.
+    ``valid(folder)`` says whether an entry is complete and intact (``None`` when not); the
+    default, :func:`verify_manifest`, checks the manifest that the builder writes last with
+    :func:`write_manifest`. The finished temporary folder must pass it (otherwise
+    ``RuntimeError``: a bug in the builder).
+
+    Installing, under an exclusive ``flock`` on the parent folder that every installer of a
+    sibling entry takes (readers take none):
+
+    1. a VALID ``final`` is never replaced: another process finished the same build first, its
+       content is the same (entries are named by content), ours is discarded;
+    2. an invalid or corrupt ``final`` is first moved aside with one ``os.rename`` to a unique
+       ``<name>.stale-<pid>-<random>`` sibling, so no reader ever sees it half-deleted: a
+       reader sees the old (invalid) entry, no entry, or the new one, and rejects or rebuilds
+       the first two;
+    3. ours is renamed in with ``os.rename`` (atomic; it fails rather than replace a folder
+       that appeared meanwhile, say from an installer that bypassed the lock: then ours is
+       discarded, since an entry there is someone's finished build);
+    4. the stale copy is removed, after the lock is released.
+
+    Without the lock two processes replacing the same corrupt entry could race so that the
+    second moves aside the entry the first had just installed: a valid entry would vanish
+    for a moment under its readers. The lock makes the check of step 1 and the renames of
+    steps 2-3 one step for installers, and it is held only for those renames (milliseconds),
+    never while building.
+
     On any exception the temporary folder is removed and ``final`` is left untouched.
     """
     final = Path(final)
+    valid = verify_manifest if valid is None else valid
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=final.name + ".tmp-", dir=final.parent))
     try:
         yield tmp
-        if final.exists():
-            shutil.rmtree(final)
-        os.replace(tmp, final)
+        if valid(tmp) is None:
+            raise RuntimeError(f"the entry built in {tmp} for {final} fails its own validity check "
+                               "(was its manifest written last?)")
+        stale = None
+        with _locked(final.parent):
+            if valid(final) is None:
+                if os.path.lexists(final):
+                    stale = final.with_name(f"{final.name}.stale-{os.getpid()}-{uuid.uuid4().hex[:8]}")
+                    os.rename(final, stale)
+                try:
+                    os.rename(tmp, final)
+                except OSError as exc:
+                    if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY):
+                        raise
+        if stale is not None:
+            _remove(stale)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _locked(folder: Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``folder`` (blocks until no other holder)."""
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
 
 
 def write_atomic(path: Path, data: bytes | str) -> None:

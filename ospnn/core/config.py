@@ -1,7 +1,8 @@
-"""The one configuration structure of ospnn: validated, documented, loadable from TOML.
+"""The one configuration structure of ospnn: validated, documented, loadable from and written to TOML.
 
-Every field has a default; the defaults reproduce the paper's scenario. A TOML file names only
-what it changes::
+Every field has a default. The defaults are this project's scenario, not the paper's: the paper
+gives no gains, trajectory details, network sizes or rates, so those were chosen here (each
+section says how). A TOML file names only what it changes::
 
     [friction]
     stiction_ratio = 0.3
@@ -9,47 +10,194 @@ what it changes::
     [controllers.nn]
     kappa = 0.01
 
-Unknown keys, wrong types and out-of-range values raise :class:`ConfigError` naming the key
-(``friction.stiction_ratio``) and where it came from (the file). Units are SI: metres,
-radians, seconds, newtons and newton metres.
+The sections are frozen pydantic models; attribute access is plain (``config.controllers.nn.kappa``)
+and a validated variant is derived with :meth:`Config.updated`. Unknown keys, wrong types
+(a bool is never taken for a number, nor a number for a bool) and out-of-range values raise
+:class:`ConfigError` naming the dotted key (``friction.stiction_ratio``, ``controllers.nn.F[2]``)
+and where it came from (the file, ``defaults``, ``dict``). Integers are accepted for real
+numbers and lists for tuples. Units are SI: metres, radians, seconds, newtons and newton metres.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import math
 import tomllib
-import typing
-from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated, Any, ClassVar
+
+import tomli_w
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    StrictBool,
+    StrictFloat,
+    StrictInt,
+    StrictStr,
+    ValidationError,
+    model_validator,
+)
+
+from ospnn.core.errors import OspnnError
 
 
-class ConfigError(ValueError):
+class ConfigError(OspnnError, ValueError):
     """A configuration value is unknown, of the wrong type or out of range."""
+
+
+# ----------------------------------------------------------------------------- checks
+
+
+class _Invalid(ValueError):
+    """A check's complaint, without the key: :func:`_config_error` knows the dotted key.
+
+    The message reads ``'<key>' <text>``; ``item`` adds `` at '<key>[item]'`` for a list
+    element; ``key`` names a key below the validated one (for the checks of :class:`Config`
+    across sections).
+    """
+
+    def __init__(self, text: str, *, item: int | None = None, key: str | None = None):
+        super().__init__(text)
+        self.text, self.item, self.key = text, item, key
+
+    def message(self, key: str) -> str:
+        if self.key is not None:
+            key = f"{key}.{self.key}" if key else self.key
+        where = f" at '{key}[{self.item}]'" if self.item is not None else ""
+        return f"'{key}' {self.text}{where}"
+
+
+def _positive(*, allow_zero: bool = False, minimum: float | None = None) -> AfterValidator:
+    """Range check of a number or of every element of a tuple."""
+
+    def check(value):
+        values = value if isinstance(value, tuple) else (value,)
+        for i, v in enumerate(values):
+            if minimum is not None and v < minimum:
+                why = f"must be at least {minimum}"
+            elif allow_zero and v < 0:
+                why = "must be non-negative"
+            elif not allow_zero and v <= 0:
+                why = "must be positive"
+            else:
+                continue
+            raise _Invalid(f"{why}, got {v!r}", item=i if isinstance(value, tuple) else None)
+        return value
+
+    return AfterValidator(check)
+
+
+def _at_most(maximum: int) -> AfterValidator:
+    def check(value):
+        if value > maximum:
+            raise _Invalid(f"must be at most {maximum}, got {value!r}")
+        return value
+
+    return AfterValidator(check)
+
+
+def _length(n: int, meaning: str | None = None, *, empty_ok: bool = False) -> AfterValidator:
+    """``n`` values (or none, with ``empty_ok``)."""
+
+    def check(value: tuple):
+        if len(value) != n and not (empty_ok and not value):
+            what = f" ({meaning})" if meaning else ""
+            raise _Invalid(f"needs {n} values{what}, got {list(value)!r}")
+        return value
+
+    return AfterValidator(check)
+
+
+def _one_of(options: tuple[str, ...]) -> AfterValidator:
+    def check(value: str):
+        if value not in options:
+            raise _Invalid(f"must be one of {', '.join(options)}, got {value!r}")
+        return value
+
+    return AfterValidator(check)
+
+
+def _inside_unit_circle(value: tuple) -> tuple:
+    for i, z in enumerate(value):
+        if abs(z) >= 1:
+            raise _Invalid(
+                f"= {list(value)!r}: unstable observer gains "
+                f"(every error pole must lie inside the unit circle, |z| < 1), got {z!r}",
+                item=i,
+            )
+    return value
+
+
+def _list_only(value):
+    # pydantic's lax tuple also takes sets and generators; a configuration value is a list
+    if not isinstance(value, (list, tuple)):
+        raise _Invalid(f"must be a list, got {value!r}")
+    return value
+
+
+# Strict scalars: no bool/int confusion, no strings parsed as numbers; an int given for a
+# Number becomes a float (so the digest does not depend on how a value was written).
+Number = StrictFloat
+Integer = StrictInt
+Flag = StrictBool
+Text = StrictStr
+Numbers = Annotated[tuple[StrictFloat, ...], BeforeValidator(_list_only)]
+Integers = Annotated[tuple[StrictInt, ...], BeforeValidator(_list_only)]
+
+Six = Annotated[Numbers, _length(6, "one per axis or joint"), _positive()]
+SixOrNone = Annotated[Numbers, _length(6, "one per axis or joint", empty_ok=True), _positive()]
+FourGains = Annotated[Numbers, _length(4, "M, B, g, f"), _positive()]
+
+
+class _Section(BaseModel):
+    """Frozen, unknown keys refused, finite numbers only; attribute docstrings are the field docs."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False, use_attribute_docstrings=True)
+    _key: ClassVar[str] = ""
+    """Dotted key of this section in :class:`Config` (for error messages)."""
+
+    def __init__(self, /, **data: Any) -> None:
+        # direct construction (``NNConfig(kappa=...)``) is validated like a file
+        try:
+            super().__init__(**data)
+        except ValidationError as exc:
+            raise _config_error(exc, type(self), f"{type(self).__name__}(...)") from None
+
+    # Mark this __init__ as pydantic's own (the flag pydantic puts on BaseModel.__init__), so
+    # validating a nested table goes through the core validator, not through this wrapper:
+    # otherwise each nesting level would wrap the inner ConfigError again.
+    # tests/test_config.py checks nested messages come out unwrapped.
+    __init__.__pydantic_base_init__ = True  # type: ignore[attr-defined]
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        # as a frozen dataclass did (AttributeError), with the way to a variant
+        raise AttributeError(f"{type(self).__name__} is frozen: derive a variant with Config.updated({{...}})")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError(f"{type(self).__name__} is frozen")
 
 
 # ----------------------------------------------------------------------------- sections
 
 
-@dataclass(frozen=True)
-class ModelConfig:
+class ModelConfig(_Section):
     """Which robot and end-effector frame; how close to a singularity is too close."""
 
-    robot: str = "puma560"
+    _key: ClassVar[str] = "model"
+
+    robot: Text = "puma560"
     """A shipped robot name (``puma560``) or a URDF file path."""
-    frame: str = "ee"
+    frame: Text = "ee"
     """End-effector frame name in the URDF (for the PUMA 560: DH frame 6)."""
-    max_jacobian_condition: float = 1.0e4
+    max_jacobian_condition: Annotated[Number, _positive(minimum=1.0)] = 1.0e4
     """Poses where cond(J) exceeds this are refused as (near) singular."""
 
-    def check(self, where: str) -> None:
-        _positive(where, "max_jacobian_condition", self.max_jacobian_condition, minimum=1.0)
 
-
-@dataclass(frozen=True)
-class FrictionConfig:
+class FrictionConfig(_Section):
     """Joint friction, eq. (6): tau_f = tau_vis dq + [tau_cou + tau_sti exp(-tau_dec dq^2)] sgn(dq).
 
     Viscous and Coulomb terms come from the robot's drive data (URDF); the stiction and
@@ -57,26 +205,22 @@ class FrictionConfig:
     assumption, set here.
     """
 
-    enabled: bool = True
-    """Include friction in the plant (the inverse-dynamics baseline never compensates it)."""
-    stiction_ratio: float = 0.5
-    """tau_sti as a fraction of the Coulomb level (assumption): breakaway = 1.5 x Coulomb."""
-    stribeck_velocity: float = 0.05
-    """Velocity (rad/s) over which stiction decays; tau_dec = 1 / stribeck_velocity^2."""
-    sign_smoothing_velocity: float = 0.01
-    """sgn(v) is evaluated as tanh(v / this) (rad/s); 0 gives the exact discontinuous sign."""
+    _key: ClassVar[str] = "friction"
 
-    def check(self, where: str) -> None:
-        _positive(where, "stiction_ratio", self.stiction_ratio, allow_zero=True)
-        _positive(where, "stribeck_velocity", self.stribeck_velocity)
-        _positive(where, "sign_smoothing_velocity", self.sign_smoothing_velocity, allow_zero=True)
+    enabled: Flag = True
+    """Include friction in the plant (the inverse-dynamics baseline never compensates it)."""
+    stiction_ratio: Annotated[Number, _positive(allow_zero=True)] = 0.5
+    """tau_sti as a fraction of the Coulomb level (assumption): breakaway = 1.5 x Coulomb."""
+    stribeck_velocity: Annotated[Number, _positive()] = 0.05
+    """Velocity (rad/s) over which stiction decays; tau_dec = 1 / stribeck_velocity^2."""
+    sign_smoothing_velocity: Annotated[Number, _positive(allow_zero=True)] = 0.01
+    """sgn(v) is evaluated as tanh(v / this) (rad/s); 0 gives the exact discontinuous sign."""
 
 
 QN = (0.0, math.pi / 4, -math.pi, 0.0, math.pi / 4, 0.0)
 
 
-@dataclass(frozen=True)
-class TrajectoryConfig:
+class TrajectoryConfig(_Section):
     """The paper's reference: a periodic circle of the end-effector position, constant orientation.
 
     The circle is centred on the end-effector position at ``centre_configuration`` (the PUMA's
@@ -86,63 +230,50 @@ class TrajectoryConfig:
     ẋd and ẍd start at zero (no step in ẍd).
     """
 
-    radius: float = 0.1
+    _key: ClassVar[str] = "trajectory"
+
+    radius: Annotated[Number, _positive()] = 0.1
     """Circle radius (m)."""
-    period: float = 4.0
+    period: Annotated[Number, _positive()] = 4.0
     """Time for one revolution at full speed (s)."""
-    plane: str = "xy"
+    plane: Annotated[Text, _one_of(("xy", "yz", "xz"))] = "xy"
     """Plane of the circle, base axes: 'xy', 'yz' or 'xz'."""
-    ramp_time: float = 1.0
+    ramp_time: Annotated[Number, _positive(allow_zero=True)] = 1.0
     """Smooth start: time over which the angular speed reaches its final value (s)."""
-    centre_configuration: tuple[float, ...] = QN
+    centre_configuration: Numbers = QN
     """Joint configuration (rad) whose end-effector position is the circle's centre."""
-    duration: float = 15.0
+    duration: Annotated[Number, _positive()] = 15.0
     """Simulated time for inverse dynamics and PD + gravity (s), as in Fig. 1a-b."""
-    nn_duration: float = 60.0
+    nn_duration: Annotated[Number, _positive()] = 60.0
     """Simulated time for the NN controller (s), as in Fig. 1c."""
-    samples_checked: int = 360
+    samples_checked: Annotated[Integer, _positive(minimum=8)] = 360
     """Points of the circle checked for reachability and singularity before simulating."""
 
-    def check(self, where: str) -> None:
-        _positive(where, "radius", self.radius)
-        _positive(where, "period", self.period)
-        _positive(where, "ramp_time", self.ramp_time, allow_zero=True)
-        _positive(where, "duration", self.duration)
-        _positive(where, "nn_duration", self.nn_duration)
-        _positive(where, "samples_checked", self.samples_checked, minimum=8)
-        if self.plane not in ("xy", "yz", "xz"):
-            raise ConfigError(f"'{where}.plane' must be 'xy', 'yz' or 'xz', got {self.plane!r}")
 
-
-@dataclass(frozen=True)
-class InverseDynamicsConfig:
+class InverseDynamicsConfig(_Section):
     """Operational-space inverse dynamics: F = Mx(ẍd + Kv ė + Kp e) + Bx ẋ + gx, τ = Jᵀ F."""
 
-    kp: tuple[float, ...] = (2500.0,) * 6
+    _key: ClassVar[str] = "controllers.id"
+
+    kp: Six = (2500.0,) * 6
     """Stiffness per operational axis (1/s^2): x, y, z, then orientation about x, y, z.
     2500 gives ωn = 50 rad/s, well inside the 1 kHz sampling."""
-    kv: tuple[float, ...] = (100.0,) * 6
+    kv: Six = (100.0,) * 6
     """Damping per operational axis (1/s); 2 sqrt(kp) is critical damping."""
 
-    def check(self, where: str) -> None:
-        _gains(where, self)
 
-
-@dataclass(frozen=True)
-class PDGravityConfig:
+class PDGravityConfig(_Section):
     """PD plus gravity compensation: τ = Jᵀ(Kp e + Kv ė) + g(q)."""
 
-    kp: tuple[float, ...] = (5000.0, 5000.0, 5000.0, 100.0, 100.0, 100.0)
+    _key: ClassVar[str] = "controllers.pdg"
+
+    kp: Six = (5000.0, 5000.0, 5000.0, 100.0, 100.0, 100.0)
     """Operational stiffness: N/m for x, y, z; N m/rad for the orientation axes."""
-    kv: tuple[float, ...] = (300.0, 300.0, 300.0, 4.0, 4.0, 10.0)
+    kv: Six = (300.0, 300.0, 300.0, 4.0, 4.0, 10.0)
     """Operational damping: N s/m, then N m s/rad."""
 
-    def check(self, where: str) -> None:
-        _gains(where, self)
 
-
-@dataclass(frozen=True)
-class NNConfig:
+class NNConfig(_Section):
     """The paper's NN adaptive controller, eqs. (14)-(15) and weight laws (38)-(45).
 
     F = Kv r + M̂x ẍr + B̂x ẋr + ĝx + f̂x, with four three-layer sigmoid networks whose inputs
@@ -151,82 +282,69 @@ class NNConfig:
     equal V would give every hidden unit the same update forever.
     """
 
-    kv: tuple[float, ...] = (300.0, 300.0, 300.0, 5.0, 5.0, 5.0)
+    _key: ClassVar[str] = "controllers.nn"
+
+    kv: Six = (300.0, 300.0, 300.0, 5.0, 5.0, 5.0)
     """Kv per operational axis: N s/m for x, y, z; N m s/rad for the orientation axes."""
-    lam: tuple[float, ...] = (50.0,) * 6
+    lam: Six = (50.0,) * 6
     """Λ (1/s)."""
-    lam_i: tuple[float, ...] = (1000.0,) * 6
+    lam_i: Six = (1000.0,) * 6
     """Λi (1/s^2)."""
-    hidden: tuple[int, ...] = (10, 10, 10, 10)
+    hidden: Annotated[Integers, _length(4, "M, B, g, f"), _positive()] = (10, 10, 10, 10)
     """Hidden nodes of the M, B, g and f networks."""
-    F: tuple[float, ...] = (100.0, 100.0, 2000.0, 1000.0)
+    F: FourGains = (100.0, 100.0, 2000.0, 1000.0)
     """Second-layer adaptation gains F_M, F_B, F_g, F_f."""
-    G: tuple[float, ...] = (5.0, 5.0, 5.0, 5.0)
+    G: FourGains = (5.0, 5.0, 5.0, 5.0)
     """First-layer adaptation gains G_M, G_B, G_g, G_f."""
-    kappa: float = 0.03
+    kappa: Annotated[Number, _positive()] = 0.03
     """e-modification gain κ > 0."""
-    v_init: float = 1.0
+    v_init: Annotated[Number, _positive()] = 1.0
     """Half-width of the uniform first-layer initialisation."""
-    seed: int = 2008
+    seed: Integer = 2008
     """Seed of the first-layer initialisation."""
 
-    def check(self, where: str) -> None:
-        for name in ("kv", "lam", "lam_i"):
-            _six(where, name, getattr(self, name))
-        for name in ("hidden", "F", "G"):
-            if len(getattr(self, name)) != 4:
-                raise ConfigError(f"'{where}.{name}' needs 4 values (M, B, g, f), got {getattr(self, name)!r}")
-            _positive(where, name, getattr(self, name))
-        _positive(where, "kappa", self.kappa)
-        _positive(where, "v_init", self.v_init)
 
-
-@dataclass(frozen=True)
-class ControllersConfig:
+class ControllersConfig(_Section):
     """Gains of the three controllers. The paper gives none; the defaults were chosen by
     experiment on the default circle (critically damped 50 rad/s inverse dynamics; PD + gravity
     of the paper's error level; NN feedback loops below ~80 rad/s at the 1 kHz rate, κ large
     enough that the weights stop drifting over 600 s runs)."""
 
-    id: InverseDynamicsConfig = field(default_factory=InverseDynamicsConfig)
-    pdg: PDGravityConfig = field(default_factory=PDGravityConfig)
-    nn: NNConfig = field(default_factory=NNConfig)
+    _key: ClassVar[str] = "controllers"
+
+    id: InverseDynamicsConfig = Field(default_factory=InverseDynamicsConfig)
+    """Operational-space inverse dynamics (exact model, no friction compensation)."""
+    pdg: PDGravityConfig = Field(default_factory=PDGravityConfig)
+    """PD plus gravity compensation."""
+    nn: NNConfig = Field(default_factory=NNConfig)
+    """The NN adaptive controller."""
 
 
-@dataclass(frozen=True)
-class SimulationConfig:
+class SimulationConfig(_Section):
     """The closed loop: plant integration, control rate, logging, divergence detection."""
 
-    control_rate: float = 1000.0
-    """Controller sampling rate (Hz); the torque is held between samples."""
-    substeps: int = 2
-    """RK4 steps of the plant per control period."""
-    log_decimation: int = 10
-    """Log every this many control periods."""
-    torque_limit: tuple[float, ...] = ()
-    """Joint torque saturation (N m), one per joint; empty for none."""
-    blowup_torque: float = 1.0e4
-    """A commanded torque above this (N m) stops the run as diverged."""
-    joint_limit_margin: float = 0.2
-    """Leaving the joint limits by more than this (rad) stops the run as diverged."""
-    stop_at_joint_limits: bool = True
-    """Whether a joint-limit excursion counts as divergence."""
+    _key: ClassVar[str] = "simulation"
 
-    def check(self, where: str) -> None:
-        _positive(where, "control_rate", self.control_rate)
-        _positive(where, "substeps", self.substeps)
-        _positive(where, "log_decimation", self.log_decimation)
-        _positive(where, "blowup_torque", self.blowup_torque)
-        _positive(where, "joint_limit_margin", self.joint_limit_margin, allow_zero=True)
-        if self.torque_limit:
-            _six(where, "torque_limit", self.torque_limit)
+    control_rate: Annotated[Number, _positive()] = 1000.0
+    """Controller sampling rate (Hz); the torque is held between samples."""
+    substeps: Annotated[Integer, _positive()] = 2
+    """RK4 steps of the plant per control period."""
+    log_decimation: Annotated[Integer, _positive()] = 10
+    """Log every this many control periods."""
+    torque_limit: SixOrNone = ()
+    """Joint torque saturation (N m), one per joint; empty for none."""
+    blowup_torque: Annotated[Number, _positive()] = 1.0e4
+    """A commanded torque above this (N m) stops the run as diverged."""
+    joint_limit_margin: Annotated[Number, _positive(allow_zero=True)] = 0.2
+    """Leaving the joint limits by more than this (rad) stops the run as diverged."""
+    stop_at_joint_limits: Flag = True
+    """Whether a joint-limit excursion counts as divergence."""
 
 
 ESTIMATORS = ("ideal", "diff-lpf", "kalman", "model-observer")
 
 
-@dataclass(frozen=True)
-class SensingConfig:
+class SensingConfig(_Section):
     """What the controller sees: the real robot of section 4.2 has joint encoders only.
 
     Positions are quantised by the encoders (motor-side counts divided by the gear ratio),
@@ -241,78 +359,118 @@ class SensingConfig:
     * ``model-observer``: an observer that predicts with the nominal rigid-body model
       (aba, no friction) and the applied torque, with a disturbance state per joint for the
       unmodelled friction, corrected by pole-placed output injection.
+
+    The cut-off and the observer bandwidth must lie below the Nyquist frequency of
+    ``simulation.control_rate`` (checked by :class:`Config`).
     """
 
-    estimator: str = "ideal"
+    _key: ClassVar[str] = "sensing"
+
+    estimator: Annotated[Text, _one_of(ESTIMATORS)] = "ideal"
     """One of 'ideal', 'diff-lpf', 'kalman', 'model-observer'."""
-    quantise: bool = False
+    quantise: Flag = False
     """Quantise joint positions to the encoder resolution."""
-    encoder_counts: float = 1000.0
+    encoder_counts: Annotated[Number, _positive()] = 1000.0
     """Encoder counts per motor revolution (assumption: 250-line quadrature encoders);
     joint resolution = 2 pi / (counts |G|)."""
-    resolution: tuple[float, ...] = ()
+    resolution: SixOrNone = ()
     """Explicit joint resolutions (rad), one per joint, overriding encoder_counts; empty: derived."""
-    delay_samples: int = 0
+    delay_samples: Annotated[Integer, _positive(allow_zero=True)] = 0
     """Computation delay: the torque computed at sample k is applied from sample k + this."""
-    noise_std: float = 0.0
+    noise_std: Annotated[Number, _positive(allow_zero=True)] = 0.0
     """Standard deviation of white position-measurement noise before quantisation (rad)."""
-    noise_seed: int = 1
+    noise_seed: Integer = 1
     """Seed of the measurement noise."""
-    lpf_order: int = 2
+    lpf_order: Annotated[Integer, _positive(minimum=1), _at_most(8)] = 2
     """Order of the Butterworth low-pass filter of the diff-lpf estimator."""
-    lpf_cutoff_hz: float = 20.0
+    lpf_cutoff_hz: Annotated[Number, _positive()] = 20.0
     """Cut-off frequency of that filter (Hz); must be below the Nyquist frequency."""
-    kalman_jerk_std: float = 200.0
+    kalman_jerk_std: Annotated[Number, _positive()] = 200.0
     """Process noise of the Kalman filter: standard deviation of the jerk (rad/s^3)."""
-    observer_bandwidth_hz: float = 50.0
+    observer_bandwidth_hz: Annotated[Number, _positive()] = 50.0
     """Model-based observer: both error poles at z = exp(-2 pi f T)."""
-    observer_poles: tuple[float, ...] = ()
+    observer_poles: Annotated[
+        Numbers, _length(3, "position, velocity, disturbance", empty_ok=True), AfterValidator(_inside_unit_circle)
+    ] = ()
     """Explicit z-plane error poles (3 values: position, velocity, disturbance) of the
     model-based observer, overriding the bandwidth."""
 
-    def check(self, where: str) -> None:
-        if self.estimator not in ESTIMATORS:
-            raise ConfigError(f"'{where}.estimator' must be one of {', '.join(ESTIMATORS)}, got {self.estimator!r}")
-        _positive(where, "encoder_counts", self.encoder_counts)
-        if self.resolution:
-            _six(where, "resolution", self.resolution)
-        _positive(where, "delay_samples", self.delay_samples, allow_zero=True)
-        _positive(where, "noise_std", self.noise_std, allow_zero=True)
-        _positive(where, "lpf_order", self.lpf_order, minimum=1)
-        if self.lpf_order > 8:
-            raise ConfigError(f"'{where}.lpf_order' must be at most 8, got {self.lpf_order}")
-        _positive(where, "lpf_cutoff_hz", self.lpf_cutoff_hz)
-        _positive(where, "kalman_jerk_std", self.kalman_jerk_std)
-        _positive(where, "observer_bandwidth_hz", self.observer_bandwidth_hz)
-        if self.observer_poles:
-            if len(self.observer_poles) != 3:
-                raise ConfigError(f"'{where}.observer_poles' needs 3 values, got {self.observer_poles!r}")
-            if any(abs(z) >= 1 for z in self.observer_poles):
-                raise ConfigError(
-                    f"'{where}.observer_poles' = {self.observer_poles!r}: unstable observer gains "
-                    "(every error pole must lie inside the unit circle, |z| < 1)"
-                )
 
+class Config(_Section):
+    """All of ospnn's settings. See the section classes for each field's meaning.
 
-@dataclass(frozen=True)
-class Config:
-    """All of ospnn's settings. See the section classes for each field's meaning."""
+    Frozen; derive a validated variant with :meth:`updated` (not ``model_copy``, which skips
+    validation).
+    """
 
-    model: ModelConfig = field(default_factory=ModelConfig)
-    friction: FrictionConfig = field(default_factory=FrictionConfig)
-    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
-    controllers: ControllersConfig = field(default_factory=ControllersConfig)
-    simulation: SimulationConfig = field(default_factory=SimulationConfig)
-    sensing: SensingConfig = field(default_factory=SensingConfig)
+    model: ModelConfig = Field(default_factory=ModelConfig)
+    """The robot and its end-effector frame."""
+    friction: FrictionConfig = Field(default_factory=FrictionConfig)
+    """Joint friction of the plant."""
+    trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig)
+    """The reference circle and the simulated durations."""
+    controllers: ControllersConfig = Field(default_factory=ControllersConfig)
+    """Gains of the three controllers."""
+    simulation: SimulationConfig = Field(default_factory=SimulationConfig)
+    """The closed loop: rates, integration, logging, divergence."""
+    sensing: SensingConfig = Field(default_factory=SensingConfig)
+    """What the controller measures and how velocity is estimated."""
+
+    @model_validator(mode="after")
+    def _below_nyquist(self) -> Config:
+        nyquist = self.simulation.control_rate / 2
+        if self.sensing.lpf_cutoff_hz >= nyquist:
+            raise _Invalid(
+                f"= {self.sensing.lpf_cutoff_hz:g} Hz is not below the Nyquist frequency {nyquist:g} Hz "
+                "of simulation.control_rate",
+                key="sensing.lpf_cutoff_hz",
+            )
+        if self.sensing.observer_bandwidth_hz >= nyquist:
+            raise _Invalid(
+                f"= {self.sensing.observer_bandwidth_hz:g} Hz is not below the Nyquist frequency {nyquist:g} Hz",
+                key="sensing.observer_bandwidth_hz",
+            )
+        return self
 
     def to_dict(self) -> dict:
-        """Plain nested dictionary (TOML/JSON-ready) of every resolved value."""
-        return _to_plain(self)
+        """Plain nested dictionary (TOML/JSON-ready: tuples as lists) of every resolved value."""
+        return self.model_dump(mode="json")
 
     def digest(self) -> str:
-        """Short SHA-256 of the resolved configuration."""
+        """Short SHA-256 (12 hex digits) of the resolved configuration."""
         text = json.dumps(self.to_dict(), sort_keys=True).encode()
         return hashlib.sha256(text).hexdigest()[:12]
+
+    def updated(self, changes: dict, source: str = "Config.updated") -> Config:
+        """This configuration with ``changes`` laid over it, validated again.
+
+        Parameters
+        ----------
+        changes
+            A nested dictionary naming only what changes, as a TOML file would, e.g.
+            ``{"simulation": {"log_decimation": 1000}}``.
+        source
+            Where the changes came from, for error messages.
+
+        Raises
+        ------
+        ConfigError
+            If the result is not a valid configuration (naming the dotted key).
+        """
+        if not isinstance(changes, dict):
+            raise ConfigError(f"{source}: the changes must be a table (dict), got {type(changes).__name__}")
+        return config_from_dict(_merge(self.to_dict(), changes), source)
+
+    def to_toml(self) -> str:
+        """Every resolved value as a TOML file that ``load_config`` reads back to this configuration.
+
+        A header comment gives the digest and how to reproduce the report with it.
+        """
+        header = (
+            f"# ospnn resolved configuration, digest {self.digest()}\n"
+            "# Every value, defaults included; `ospnn report --config` this file to reproduce the report.\n\n"
+        )
+        return header + tomli_w.dumps(self.to_dict())
 
 
 # ----------------------------------------------------------------------------- loading
@@ -328,7 +486,7 @@ def scenario_names() -> list[str]:
 
 def load_config(path: str | Path | None = None, overrides: dict | None = None) -> Config:
     """Load a TOML file or a shipped scenario name such as ``realtime`` (``None``: the
-    defaults), apply ``overrides``, validate, return."""
+    defaults), apply ``overrides`` (a nested dict), validate, return."""
     data: dict = {}
     source = "defaults"
     if path is not None:
@@ -336,12 +494,7 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
             path = SCENARIOS_DIR / f"{path}.toml"
         path = Path(path)
         source = str(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError as exc:
-            raise ConfigError(f"configuration file not found: {path}") from exc
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+        data = _read_toml(path)
     if overrides:
         data = _merge(data, overrides)
         source = f"{source} + overrides"
@@ -354,24 +507,32 @@ def with_scenario(config: Config, name: str) -> Config:
     path = SCENARIOS_DIR / f"{name}.toml"
     if not path.is_file():
         raise ConfigError(f"no shipped scenario named {name!r} (known: {', '.join(scenario_names())})")
-    return config_from_dict(_merge(config.to_dict(), tomllib.loads(path.read_text())), f"{path} over the configuration")
+    return config.updated(_read_toml(path), f"{path} over the configuration")
 
 
 def config_from_dict(data: dict, source: str = "dict") -> Config:
-    """Build and validate a :class:`Config` from a nested dictionary."""
-    config = _build(Config, data, "", source)
-    nyquist = config.simulation.control_rate / 2
-    if config.sensing.lpf_cutoff_hz >= nyquist:
-        raise ConfigError(
-            f"{source}: 'sensing.lpf_cutoff_hz' = {config.sensing.lpf_cutoff_hz:g} Hz is not below "
-            f"the Nyquist frequency {nyquist:g} Hz of simulation.control_rate"
-        )
-    if config.sensing.observer_bandwidth_hz >= nyquist:
-        raise ConfigError(
-            f"{source}: 'sensing.observer_bandwidth_hz' = {config.sensing.observer_bandwidth_hz:g} Hz "
-            f"is not below the Nyquist frequency {nyquist:g} Hz"
-        )
-    return config
+    """Build and validate a :class:`Config` from a nested dictionary.
+
+    Raises
+    ------
+    ConfigError
+        Naming the first offending dotted key and ``source``.
+    """
+    try:
+        return Config.model_validate(data)
+    except ValidationError as exc:
+        raise _config_error(exc, Config, source) from None
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as exc:
+        raise ConfigError(f"configuration file not found: {path}") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read the configuration file: {exc}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
 
 
 def _merge(base: dict, extra: dict) -> dict:
@@ -384,96 +545,55 @@ def _merge(base: dict, extra: dict) -> dict:
     return out
 
 
-def _build(cls, data, prefix: str, source: str):
-    where = prefix.rstrip(".") or "<top level>"
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: '{where}' must be a table, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ConfigError(
-            f"{source}: unknown key '{prefix}{unknown[0]}' (known in '{where}': "
-            f"{', '.join(sorted(names))})"
-        )
-    values = {}
-    for f in dataclasses.fields(cls):
-        if f.name not in data:
-            continue
-        key = prefix + f.name
-        values[f.name] = _coerce(hints[f.name], data[f.name], key, source)
-    obj = cls(**values)
-    check = getattr(obj, "check", None)
-    if check is not None:
-        try:
-            check(prefix.rstrip("."))
-        except ConfigError as exc:
-            raise ConfigError(f"{source}: {exc}") from None
-    return obj
+# ----------------------------------------------------------------------------- pydantic errors -> ConfigError
 
 
-def _coerce(hint, value, key: str, source: str):
-    if dataclasses.is_dataclass(hint):
-        return _build(hint, value, key + ".", source)
-    origin = typing.get_origin(hint)
-    if origin is typing.Union or str(origin) == "types.UnionType":
-        options = [h for h in typing.get_args(hint) if h is not type(None)]
-        return _coerce(options[0], value, key, source)
-    if origin is tuple:
-        (item_hint, _ellipsis) = typing.get_args(hint)
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{source}: '{key}' must be a list, got {value!r}")
-        return tuple(_coerce(item_hint, v, f"{key}[{i}]", source) for i, v in enumerate(value))
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{source}: '{key}' must be true or false, got {value!r}")
-        return value
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{source}: '{key}' must be an integer, got {value!r}")
-        return value
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{source}: '{key}' must be a number, got {value!r}")
-        if not math.isfinite(value):
-            raise ConfigError(f"{source}: '{key}' must be finite, got {value!r}")
-        return float(value)
-    if hint is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{source}: '{key}' must be a string, got {value!r}")
-        return value
-    raise TypeError(f"unsupported configuration type {hint} for {key}")  # a bug in ospnn
+_TYPE_MESSAGES = {
+    "float_type": "must be a number",
+    "float_parsing": "must be a number",
+    "finite_number": "must be finite",
+    "int_type": "must be an integer",
+    "int_parsing": "must be an integer",
+    "int_from_float": "must be an integer",
+    "bool_type": "must be true or false",
+    "bool_parsing": "must be true or false",
+    "string_type": "must be a string",
+    "tuple_type": "must be a list",
+    "list_type": "must be a list",
+}
 
 
-def _to_plain(obj):
-    if dataclasses.is_dataclass(obj):
-        return {f.name: _to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, tuple):
-        return [_to_plain(v) for v in obj]
-    return obj
+def _dotted(prefix: str, loc: tuple) -> str:
+    key = prefix
+    for part in loc:
+        if isinstance(part, int):
+            key += f"[{part}]"
+        else:
+            key = f"{key}.{part}" if key else str(part)
+    return key
 
 
-# ----------------------------------------------------------------------------- checks
+def _section_at(root: type[_Section], loc: tuple) -> type[_Section]:
+    cls = root
+    for name in loc:
+        cls = cls.model_fields[name].annotation
+    return cls
 
 
-def _positive(where: str, name: str, value, *, allow_zero: bool = False, minimum=None) -> None:
-    key = f"{where}.{name}" if where else name
-    values = value if isinstance(value, tuple) else (value,)
-    for v in values:
-        if minimum is not None and v < minimum:
-            raise ConfigError(f"'{key}' must be at least {minimum}, got {value!r}")
-        if allow_zero and v < 0:
-            raise ConfigError(f"'{key}' must be non-negative, got {value!r}")
-        if not allow_zero and v <= 0:
-            raise ConfigError(f"'{key}' must be positive, got {value!r}")
-
-
-def _six(where: str, name: str, value) -> None:
-    if len(value) != 6:
-        raise ConfigError(f"'{where}.{name}' needs 6 values (one per axis or joint), got {value!r}")
-    _positive(where, name, value)
-
-
-def _gains(where: str, section) -> None:
-    for name in ("kp", "kv"):
-        _six(where, name, getattr(section, name))
+def _config_error(exc: ValidationError, root: type[_Section], source: str) -> ConfigError:
+    """The first problem of a pydantic ``ValidationError`` as a :class:`ConfigError` whose
+    message names ``source`` and the dotted key (``root._key`` + the error's location)."""
+    err = exc.errors()[0]  # one problem at a time, the first in field order
+    loc, kind, value = tuple(err["loc"]), err["type"], err.get("input")
+    key = _dotted(root._key, loc)
+    invalid = err.get("ctx", {}).get("error")
+    if isinstance(invalid, _Invalid):
+        text = invalid.message(key)
+    elif kind == "extra_forbidden":
+        known = ", ".join(sorted(_section_at(root, loc[:-1]).model_fields))
+        text = f"unknown key '{key}' (known in '{_dotted(root._key, loc[:-1]) or '<top level>'}': {known})"
+    elif kind in ("model_type", "model_attributes_type", "dict_type"):
+        text = f"'{key or '<top level>'}' must be a table, got {type(value).__name__}"
+    else:
+        text = f"'{key}' {_TYPE_MESSAGES.get(kind, 'is invalid (' + err['msg'] + ')')}, got {value!r}"
+    return ConfigError(f"{source}: {text}")

@@ -1,0 +1,40 @@
+"""The one base class of ospnn's expected errors.
+
+Every error a user can fix (a bad configuration value, a URDF that cannot be loaded, a robot
+without operational-space terms, an unreachable trajectory, an unusable output path, a missing
+compiler, ...) derives from :class:`OspnnError`; each kind keeps its other bases (``ValueError``,
+``RuntimeError``, ``KeyError``), so ``except ValueError`` still catches the ones it caught before.
+The ``ospnn`` command line catches :class:`OspnnError` in one place, prints it as one line
+``ospnn <command>: error: <message>`` and exits with status 2. Anything else escaping is a bug
+in ospnn. A failed check or a diverged run is not an error: it is a result (exit status 1).
+
+The kinds live next to what raises them:
+
+=========================================  ==========================================
+``ospnn.core.config.ConfigError``          a configuration key or value
+``ospnn.symbolic.ModelError``              the robot description (URDF, frame, drives)
+``ospnn.symbolic.ModelInputError``         a numeric input's shape or finiteness
+``ospnn.symbolic.SingularPoseError``       a near-singular Jacobian at a requested pose
+``ospnn.symbolic.model.OperationalSpaceError``  operational-space terms of a robot with nv != 6
+``ospnn.symbolic.native.NativeBuildError`` building or running the native component
+``ospnn.codegen.pipeline.CodegenError``    generating, compiling or loading C
+``ospnn.sim.scenario.ScenarioError``       a trajectory that cannot be tracked
+``ospnn.analysis.region.RegionError``      a verification region or its sampling
+:class:`OutputPathError`                   an output file or folder that cannot be written
+=========================================  ==========================================
+"""
+
+from __future__ import annotations
+
+
+class OspnnError(Exception):
+    """An expected error a user can fix; the CLI prints it as one line and exits with status 2.
+
+    The message names the offending value and where it came from (a configuration key, a
+    file, a command-line option).
+    """
+
+
+class OutputPathError(OspnnError, ValueError):
+    """An output path cannot be used: a file where a folder is needed (or the reverse), a
+    missing or unwritable folder. Raised before any long computation starts."""
