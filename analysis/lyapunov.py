@@ -171,8 +171,7 @@ def run_signals(model, config, scenario, run, ideal: IdealWeights) -> dict[str, 
     sl = layout.slices()
     t, q = run.t, run.q
     dq = run.dq
-    dq_seen = getattr(run, "dq_hat", None)
-    dq_seen = dq if dq_seen is None else dq_seen
+    dq_seen = run.dq_hat  # the velocity the controller saw (the true one under ideal sensing)
     f = model.functions
     lam, lam_i = np.asarray(cfg.lam), np.asarray(cfg.lam_i)
     _, v_d, a_d = circle(t[:, None], scenario.circle)

@@ -19,7 +19,9 @@ import os
 import sys
 from pathlib import Path
 
+from ospnn.core.config import ESTIMATORS
 from ospnn.core.errors import OspnnError, OutputPathError
+from ospnn.symbolic.problem import CONTROLLERS
 
 DEFAULT_REPORT = "out/report/ospnn-report.pdf"  # ospnn.reports.build.DEFAULT_OUT (kept light for --help)
 
@@ -116,7 +118,7 @@ def _cmd_simulate(args) -> int:
     config = load_config(args.config, overrides)
     out = output_folder(args.out, "--out")
     _require_six_joints(config)
-    controllers = ("id", "pdg", "nn") if args.controller == "all" else (args.controller,)
+    controllers = CONTROLLERS if args.controller == "all" else (args.controller,)
     realtime = config.sensing.estimator != "ideal" or args.estimator == "all"
     paper, title = (PAPER_TABLE2, "Table 2") if realtime else (PAPER_TABLE1, "Table 1")
     if args.estimator == "all":
@@ -138,11 +140,15 @@ def _cmd_simulate(args) -> int:
 
 def _cmd_bench(args) -> int:
     from ospnn.core.config import load_config
-    from ospnn.sim.bench import format_bench, run_bench
+    from ospnn.sim.bench import BenchDiverged, format_bench, run_bench
 
     config = load_config(args.config)
     _require_six_joints(config)
-    result = run_bench(config)
+    try:
+        result = run_bench(config)
+    except BenchDiverged as exc:
+        print(f"ospnn bench: {exc}", file=sys.stderr)
+        return 1
     print(json.dumps(result.to_dict(), indent=2) if args.json else format_bench(result))
     return 0
 
@@ -175,7 +181,7 @@ def _cmd_verify(args) -> int:
 
 def _cmd_report(args) -> int:
     from ospnn.core.config import load_config
-    from ospnn.reports.build import DEFAULT_OUT, _build, output_paths
+    from ospnn.reports.build import DEFAULT_OUT, build_report_with_inputs, output_paths
 
     config = load_config(args.config)
     value = args.out or str(DEFAULT_OUT)
@@ -186,7 +192,7 @@ def _cmd_report(args) -> int:
         elif kind != "pdf":
             output_folder(str(path), f"--out {value}: the report's {kind} folder")
     _require_six_joints(config)
-    path, inputs = _build(config, out)
+    path, inputs = build_report_with_inputs(config, out)
     print(f"report: {path}")
     print(f"configuration: {inputs.paths['config']}")
     print(f"data: {inputs.paths['data']}")
@@ -259,9 +265,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="the simulation study of section 4.1 (Table 1, Figs. 1-2)")
     p.add_argument("--config", default=None, help="TOML configuration file or a shipped scenario name (realtime)")
-    p.add_argument("--controller", default="all", choices=("id", "pdg", "nn", "all"))
+    p.add_argument("--controller", default="all", choices=(*CONTROLLERS, "all"))
     p.add_argument("--estimator", default=None,
-                   choices=("ideal", "diff-lpf", "kalman", "model-observer", "all"),
+                   choices=(*ESTIMATORS, "all"),
                    help="velocity estimator (default: the configuration's); 'all' compares the "
                         "three real-time estimators")
     p.add_argument("--out", default="out/simulate", help="output folder (default out/simulate)")

@@ -223,7 +223,7 @@ def write_report(inp: ReportInputs) -> Path:
     return paths["pdf"]
 
 
-def _build(config: Config | None = None, out_pdf: str | Path = DEFAULT_OUT, *,
+def build_report_with_inputs(config: Config | None = None, out_pdf: str | Path = DEFAULT_OUT, *,
            bench_seconds: tuple[float, float] | None = None, bench_repeats: int = 3,
            bench: BenchFigures | None = None, study: tuple[StudySummary, Mapping[str, RunResult]] | None = None,
            analysis: VerifyResult | Unavailable | None = None,
@@ -275,6 +275,6 @@ def build_report(config: Config | None = None, out_pdf: str | Path = DEFAULT_OUT
     controllers : sequence of str, optional
         Which controllers the study runs (default all).
     """
-    return _build(config, out_pdf, bench_seconds=bench_seconds, bench_repeats=bench_repeats, bench=bench,
+    return build_report_with_inputs(config, out_pdf, bench_seconds=bench_seconds, bench_repeats=bench_repeats, bench=bench,
                   study=study, analysis=analysis, realtime=realtime, crosscheck_states=crosscheck_states,
                   controllers=controllers)[0]

@@ -22,6 +22,10 @@ COMPILED_SECONDS = 10.0  # simulated seconds per compiled measurement
 REFERENCE_SECONDS = 0.5  # simulated seconds per Python reference measurement
 
 
+class BenchDiverged(RuntimeError):
+    """A benchmarked run diverged: its timing would measure a shorter run than asked."""
+
+
 @dataclass(frozen=True)
 class ControllerBench:
     """One controller's measured cost per control step."""
@@ -93,7 +97,7 @@ def run_bench(config: Config, compiled_seconds: float = COMPILED_SECONDS,
         for _ in range(repeats):
             run = run_loop(loop, model, cfg, scenario.q0, scenario.dq0, seconds)
             if run.diverged:
-                raise RuntimeError(f"benchmark run of {loop.controller} diverged: {run.detail}")
+                raise BenchDiverged(f"benchmark run of {loop.controller} diverged: {run.detail}")
             walls.append(run.wall_s)
         return min(walls)
 

@@ -145,6 +145,10 @@ class LoopInterface:
         """ctypes twin of ``ospnn_result``."""
         return type("ospnn_result", (ctypes.Structure,), {"_fields_": [(f.name, C_TYPES[f.ctype]) for f in self.result]})
 
+    def code(self, name: str) -> int:
+        """The numeric code of the status named ``name`` (``"OK"``, ``"NONFINITE"``, ...)."""
+        return [s.name for s in self.statuses].index(name)
+
     @property
     def status_text(self) -> dict[int, str]:
         """``{code: text}`` of every status."""

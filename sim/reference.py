@@ -174,15 +174,15 @@ def reference_run(d: RobotDescription, scenario: Scenario, config: Config, contr
     q, dq = scenario.q0.copy(), scenario.dq0.copy()
     tau_limit = np.array(sim.torque_limit) if sim.torque_limit else None
     rows = []
-    status, t_stop = 0, 0.0
+    status, t_stop = LOOP.code("OK"), 0.0
     start = time.perf_counter()
     for k in range(n_steps + 1):
         t = k * dt
         tau, s_next, diag = ctrl(q, dq, t, s)
         if not np.all(np.isfinite(tau)):
-            status = 1
+            status = LOOP.code("NONFINITE")
         elif np.max(np.abs(tau)) > sim.blowup_torque:
-            status = 3
+            status = LOOP.code("TORQUE")
         if tau_limit is not None:
             tau = np.clip(tau, -tau_limit, tau_limit)
         if k % sim.log_decimation == 0:
@@ -192,16 +192,16 @@ def reference_run(d: RobotDescription, scenario: Scenario, config: Config, contr
             # ideal sensing: the controller saw the true velocity
             rows.append(LOOP.row(d.nv, N_DIAG, t=t, q=q, dq=dq, dq_hat=dq, x=p, xd=p_d, e=e, tau=tau, diag=diag))
         t_stop = t
-        if status or k == n_steps:
+        if status != LOOP.code("OK") or k == n_steps:
             break
         s = s_next
         for _ in range(sim.substeps):
             q, dq = _rk4_step(robot, q, dq, tau, h)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-            status, t_stop = 1, (k + 1) * dt
+            status, t_stop = LOOP.code("NONFINITE"), (k + 1) * dt
             break
         if sim.stop_at_joint_limits and np.any((q < d.lower - sim.joint_limit_margin) | (q > d.upper + sim.joint_limit_margin)):
-            status, t_stop = 2, (k + 1) * dt
+            status, t_stop = LOOP.code("JOINT_LIMIT"), (k + 1) * dt
             break
     wall = time.perf_counter() - start
     cols = LOOP.split(np.array(rows), d.nv, N_DIAG)

@@ -63,3 +63,16 @@ def test_bench_json(capsys, monkeypatch):
     assert main(["bench"]) == 0
     table = capsys.readouterr().out
     assert "plant alone:" in table and {"id", "pdg", "nn"} <= {line.split()[0] for line in table.splitlines()}
+
+
+def test_bench_of_a_diverging_configuration_exits_1(tmp_path, capsys, monkeypatch):
+    """A benchmark run that diverges is a result (exit 1, one line naming the run), not a traceback."""
+    import ospnn.sim.bench as bench
+
+    monkeypatch.setattr(bench.run_bench, "__defaults__", (0.5, 0.05, 1))
+    config = tmp_path / "wild.toml"
+    # a blow-up limit far below the torques the arm needs to hold itself: every run stops at once
+    config.write_text("[simulation]\nblowup_torque = 1e-3\n")
+    assert main(["bench", "--config", str(config)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("ospnn bench: benchmark run of") and "diverged: torque blow-up" in err

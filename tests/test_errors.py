@@ -32,7 +32,7 @@ from ospnn.symbolic.native import NativeBuildError
 
 PUMA_URDF = Path(ospnn.symbolic.model.__file__).parent / "robots" / "puma560.urdf"
 LONG_WORK = ("ospnn.sim.study.run_study", "ospnn.sim.study.run_realtime", "ospnn.sim.bench.run_bench",
-             "ospnn.analysis.verify.run_verify", "ospnn.reports.build._build", "ospnn.symbolic.model.load_model")
+             "ospnn.analysis.verify.run_verify", "ospnn.reports.build.build_report_with_inputs", "ospnn.symbolic.model.load_model")
 
 
 # ----------------------------------------------------------------------------- the hierarchy

@@ -181,7 +181,7 @@ def test_report_without_a_commit(tmp_path, monkeypatch):
     no_commit = {k: v for k, v in inputs.versions().items() if k != "ospnn commit"}
     monkeypatch.setattr(report_build, "versions", lambda: dict(no_commit))
     config = load_config(overrides={"trajectory": {"duration": 3.0, "nn_duration": 6.0}})
-    path, inp = report_build._build(
+    path, inp = report_build.build_report_with_inputs(
         config, tmp_path / "r.pdf", bench_seconds=(0.3, 0.02), bench_repeats=1, controllers=("pdg",),
         analysis=Unavailable.not_requested("property verification"),
         realtime=Unavailable.not_requested("real-time emulation"), crosscheck_states=5)

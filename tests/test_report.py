@@ -21,7 +21,7 @@ from ospnn.analysis.verify import run_verify, verdict
 from ospnn.core.config import load_config
 from ospnn.reports import Unavailable, build_report
 from ospnn.reports import build as report_build
-from ospnn.reports.build import _build, _optional, output_paths
+from ospnn.reports.build import build_report_with_inputs, _optional, output_paths
 from ospnn.reports.discussion import discussion
 from ospnn.reports.inputs import config_toml
 from ospnn.reports.pdf import FigureStore, render
@@ -70,7 +70,7 @@ def built(tmp_path_factory):
     config = load_config(overrides=FAST)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(report_build, "run_verify", _exploding_verify)  # the report calls it; here it fails
-        path, inputs = _build(config, out, bench_seconds=BENCH, bench_repeats=1,
+        path, inputs = build_report_with_inputs(config, out, bench_seconds=BENCH, bench_repeats=1,
                               realtime=Unavailable.not_requested("real-time emulation"), crosscheck_states=20)
     return path, inputs, PdfReader(path)
 
