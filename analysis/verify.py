@@ -17,6 +17,7 @@ runs them (exit 0: every property holds; 1: one fails; 2: bad input).
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -52,6 +53,15 @@ def _listed(v):
     if isinstance(v, tuple):
         return [_listed(x) for x in v]
     return v
+
+
+def _record(value):
+    """A typed part as its JSON record (parts with ``to_dict``, mappings of them, plain values)."""
+    if isinstance(value, (JointState, SingularityGrowth)):
+        return value.to_dict()
+    if isinstance(value, Mapping):
+        return {k: _record(v) for k, v in value.items()}
+    return value
 
 
 def _require(record: Mapping, keys: tuple[str, ...], part: str) -> None:
@@ -101,7 +111,8 @@ class PropertyCheck:
     with the typed fields written over it."""
 
     def _typed(self) -> dict:
-        return {"holds": self.holds, "failure": self.failure}
+        """Every field but ``detail``, JSON-ready."""
+        return {f.name: _record(getattr(self, f.name)) for f in dataclasses.fields(self) if f.name != "detail"}
 
     def to_dict(self) -> dict:
         return _merged(self.detail, self._typed())
@@ -138,9 +149,6 @@ class InertiaCheck(PropertyCheck):
         return cls(holds=bool(r["holds"]), failure=r.get("failure"), detail=r, Mm=r["Mm"], MM=r["MM"],
                    max_asymmetry=r["max_asymmetry"], Mm_at=JointState.from_record(r["Mm_at"]))
 
-    def _typed(self) -> dict:
-        return {**super()._typed(), "Mm": self.Mm, "MM": self.MM, "max_asymmetry": self.max_asymmetry,
-                "Mm_at": self.Mm_at.to_dict()}
 
     def figures_text(self) -> str:
         return f"Mm = {self.Mm:.5g}, MM = {self.MM:.5g} (max asymmetry {self.max_asymmetry:.2g})"
@@ -170,10 +178,6 @@ class SkewCheck(PropertyCheck):
                    max_skew_residual=r["max_skew_residual"], max_symmetric_norm=r["max_symmetric_norm"],
                    tolerance=r["tolerance"], max_skew_residual_at=JointState.from_record(r["max_skew_residual_at"]))
 
-    def _typed(self) -> dict:
-        return {**super()._typed(), "max_skew_residual": self.max_skew_residual,
-                "max_symmetric_norm": self.max_symmetric_norm, "tolerance": self.tolerance,
-                "max_skew_residual_at": self.max_skew_residual_at.to_dict()}
 
     def figures_text(self) -> str:
         return (f"max skew residual = {self.max_skew_residual:.3g}, "
@@ -209,10 +213,6 @@ class FrictionCheck(PropertyCheck):
         _require(r, ("holds", *keys), "P3")
         return cls(holds=bool(r["holds"]), failure=r.get("failure"), detail=r, **{k: r[k] for k in keys})
 
-    def _typed(self) -> dict:
-        return {**super()._typed(), "tau_vis_M": self.tau_vis_M, "tau_cou_M": self.tau_cou_M,
-                "tau_sti_M": self.tau_sti_M, "max_ratio_viscous": self.max_ratio_viscous,
-                "max_ratio_coulomb": self.max_ratio_coulomb, "max_ratio_stiction": self.max_ratio_stiction}
 
     def figures_text(self) -> str:
         return (f"tau_vis,M = {self.tau_vis_M:.4g} N m s/rad, tau_cou,M = {self.tau_cou_M:.4g} N m, "
@@ -287,10 +287,6 @@ class GravityCheck(PropertyCheck):
                    gM_at=JointState.from_record(r["gM_at"]), max_condition_J=r["max_condition_J"],
                    singularity_growth={k: SingularityGrowth.from_record(v) for k, v in r["singularity_growth"].items()})
 
-    def _typed(self) -> dict:
-        return {**super()._typed(), "gM": self.gM, "gM_at": self.gM_at.to_dict(),
-                "max_condition_J": self.max_condition_J,
-                "singularity_growth": {k: v.to_dict() for k, v in self.singularity_growth.items()}}
 
     def figures_text(self) -> str:
         return f"gM = {self.gM:.5g} (max cond(J) {self.max_condition_J:.4g})"
