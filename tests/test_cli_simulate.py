@@ -74,5 +74,5 @@ def test_bench_of_a_diverging_configuration_exits_1(tmp_path, capsys, monkeypatc
     # a blow-up limit far below the torques the arm needs to hold itself: every run stops at once
     config.write_text("[simulation]\nblowup_torque = 1e-3\n")
     assert main(["bench", "--config", str(config)]) == 1
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("ospnn bench: benchmark run of") and "diverged: torque blow-up" in err
+    last = capsys.readouterr().err.strip().splitlines()[-1]  # after any progress lines
+    assert last.startswith("ospnn bench: benchmark run of") and "diverged: torque blow-up" in last
