@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ospnn.core.cache import write_atomic
 from ospnn.symbolic.description import OSPNN_NAMESPACE
 
 # joint: d (m), a (m), alpha (rad), q min (deg), q max (deg)
@@ -130,5 +131,5 @@ def urdf_text() -> str:
 
 
 if __name__ == "__main__":
-    URDF_PATH.write_text(urdf_text())
+    write_atomic(URDF_PATH, urdf_text())
     print(f"wrote {URDF_PATH}")
