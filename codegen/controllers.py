@@ -1,57 +1,125 @@
-"""The three controllers and the plant as CasADi Functions, ready for code generation.
+"""The three controllers, the plant and the observation as CasADi Functions with parameters.
 
 Every controller has the same signature, so one compiled loop drives any of them::
 
-    ctrl(q, dq, t, s) -> (tau, s_next, diag)
+    ctrl(q, dq, t, s, p) -> (tau, s_next, diag)
 
 q, dq are the joint state the controller sees (rad, rad/s), t the time (s), s the controller's
 own state (integral of the error, NN weights) and s_next its value one control period later
 (explicit Euler at the control rate). diag = (‖Ŵ‖ of the M, B, g, f networks, ‖V̂‖ of the
-same, ‖r‖), zeros for the model-based controllers.
+same, ‖r‖), zeros for the model-based controllers. p is the controller's parameter vector:
+its gains, the trajectory and, for the model-based controllers, the model's dynamic
+parameters π_model (:func:`controller_layout`; :mod:`ospnn.codegen.parameters` says which
+values are parameters and which are structure).
 
-The plant is one RK4 step of the friction-inclusive forward dynamics::
+The plant is one RK4 step of the friction-inclusive forward dynamics at π_plant::
 
-    plant_step(q, dq, tau) -> (q_next, dq_next)
+    plant_step(q, dq, tau, p) -> (q_next, dq_next)
 
-and ``observe(q, t) -> (x, xd, e)`` gives the true end-effector position, the desired one and
-the 6-D pose error, for logging.
+and ``observe(q, t, p) -> (x, xd, e)`` gives the true end-effector position, the desired one and
+the 6-D pose error, for logging. Each ``*_values`` function gives the numbers of one
+configuration as ``{entry name: value}`` for the layout's :meth:`~ParameterLayout.pack`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import casadi as ca
 import numpy as np
 
-from ospnn.symbolic.trajectory import Circle, circle
-from ospnn.core.config import InverseDynamicsConfig, NNConfig, PDGravityConfig
+from ospnn.codegen.parameters import (
+    FUNCTION_OPTIONS,
+    Entry,
+    LoopStructure,
+    ParameterLayout,
+    ParametricFunction,
+    dynamic_parameter_count,
+    scalar,
+    vector,
+)
+from ospnn.core.config import Config, ConfigError, NNConfig
+from ospnn.symbolic.description import FrictionParameters
+from ospnn.symbolic.friction import FrictionSymbols, friction_expression
 from ospnn.symbolic.model import SymbolicModel
 from ospnn.symbolic.problem import N_DIAG, NETWORKS, nn_initial_state, nn_layout
+from ospnn.symbolic.trajectory import Circle, SymbolicCircle, circle
+
+CONTROLLER_KINDS = ("id", "pdg", "nn", "zero")
 
 
-
-@dataclass(frozen=True)
-class ControllerFunction:
-    """A controller's CasADi Function and the initial value of its state."""
-
-    name: str
-    function: ca.Function
-    s0: np.ndarray
+# ----------------------------------------------------------------------------- the model's dynamics at π
 
 
-def _tracking(model: SymbolicModel, q, dq, t, traj: Circle):
+def _operational(model: SymbolicModel, q, dq, pi) -> dict[str, ca.SX]:
+    """Mx, Bx, gx (eqs. 2-4) at (q, dq) for the dynamic parameters ``pi``."""
+    f = model.functions
+    return {"Mx": f["Mx_p"](q, pi), "Bx": f["Bx_p"](q, dq, pi), "gx": f["gx_p"](q, pi)}
+
+
+# ----------------------------------------------------------------------------- trajectory
+
+
+def trajectory_entries(ramped: bool) -> tuple[Entry, ...]:
+    """The circle's parameters, in ``ctrl`` and ``observe``."""
+    return (
+        vector("traj.centre", 3, "m", "centre of the circle, base frame"),
+        scalar("traj.radius", "m"),
+        scalar("traj.period", "s", "one revolution at full speed"),
+        *((scalar("traj.ramp_time", "s", "quintic ramp of the angular speed"),) if ramped else ()),
+        vector("traj.a", 3, "", "first base vector of the plane (start direction)"),
+        vector("traj.b", 3, "", "second base vector of the plane, orthonormal to a"),
+        Entry("traj.R_des", (3, 3), "", "desired orientation, rotation matrix"),
+    )
+
+
+def _symbolic_circle(views: dict, ramped: bool) -> SymbolicCircle:
+    return SymbolicCircle(centre=views["traj.centre"], radius=views["traj.radius"], period=views["traj.period"],
+                          ramp_time=views["traj.ramp_time"] if ramped else None, a=views["traj.a"],
+                          b=views["traj.b"], R_des=views["traj.R_des"])
+
+
+def trajectory_values(c: Circle) -> dict[str, object]:
+    """The values of :func:`trajectory_entries` for a circle."""
+    return {"traj.centre": c.centre, "traj.radius": c.radius, "traj.period": c.period,
+            **({"traj.ramp_time": c.ramp_time} if c.ramped else {}),
+            "traj.a": c.a, "traj.b": c.b, "traj.R_des": c.R_des}
+
+
+def _tracking(model: SymbolicModel, q, dq, t, traj: SymbolicCircle):
     """e, ė, ẍd, ẋ, ẋd and J at (q, dq, t): the quantities every controller starts from."""
     f = model.functions
     p_d, v_d, a_d = circle(t, traj, ca)
-    pose = f["fk"](q)
-    e = f["pose_error"](q, p_d, ca.DM(traj.R_des))
+    e = f["pose_error"](q, p_d, traj.R_des)
     J = f["J"](q)
     xdot = J @ dq
     xdot_d = ca.vertcat(v_d, ca.DM.zeros(3))
     xddot_d = ca.vertcat(a_d, ca.DM.zeros(3))
-    return {"e": e, "e_dot": xdot_d - xdot, "xdot": xdot, "xdot_d": xdot_d,
-            "xddot_d": xddot_d, "J": J, "pose": pose}
+    return {"e": e, "e_dot": xdot_d - xdot, "xdot": xdot, "xdot_d": xdot_d, "xddot_d": xddot_d, "J": J}
+
+
+# ----------------------------------------------------------------------------- controllers
+
+
+def controller_layout(model: SymbolicModel, structure: LoopStructure) -> ParameterLayout:
+    """The parameter layout of ``ctrl`` for ``structure.controller``."""
+    traj = trajectory_entries(structure.ramped)
+    kind = structure.controller
+    if kind in ("id", "pdg"):
+        unit_p, unit_v = ("1/s^2", "1/s") if kind == "id" else ("N/m, N m/rad", "N s/m, N m s/rad")
+        entries = (vector("kp", 6, unit_p, "stiffness per operational axis"),
+                   vector("kv", 6, unit_v, "damping per operational axis"),
+                   vector("pi_model", dynamic_parameter_count(model), "kg, kg m, kg m^2",
+                          "the model's dynamic parameters"),
+                   *traj)
+    elif kind == "nn":
+        entries = (vector("kv", 6, "N s/m, N m s/rad"), vector("lam", 6, "1/s", "Λ"),
+                   vector("lam_i", 6, "1/s^2", "Λi"), vector("F", len(NETWORKS), "", "F_M, F_B, F_g, F_f"),
+                   vector("G", len(NETWORKS), "", "G_M, G_B, G_g, G_f"), scalar("kappa", "", "e-modification κ"),
+                   scalar("dt", "s", "control period: the Euler step of ∫e and the weights"), *traj)
+    elif kind == "zero":
+        entries = ()
+    else:
+        raise ConfigError(f"unknown controller {kind!r} (known: {', '.join(CONTROLLER_KINDS)})")
+    return ParameterLayout("ctrl", entries)
 
 
 def _symbols(model: SymbolicModel, ns: int):
@@ -59,47 +127,48 @@ def _symbols(model: SymbolicModel, ns: int):
     return ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("t"), ca.SX.sym("s", ns)
 
 
-def _function(q, dq, t, s, tau, s_next, diag) -> ca.Function:
-    return ca.Function(
-        "ctrl", [q, dq, t, s], [tau, s_next, diag], ["q", "dq", "t", "s"], ["tau", "s_next", "diag"]
-    )
+def _function(q, dq, t, s, p, tau, s_next, diag) -> ca.Function:
+    return ca.Function("ctrl", [q, dq, t, s, p], [tau, s_next, diag],
+                       ["q", "dq", "t", "s", "p"], ["tau", "s_next", "diag"], FUNCTION_OPTIONS)
 
 
-def inverse_dynamics(model: SymbolicModel, traj: Circle, cfg: InverseDynamicsConfig) -> ControllerFunction:
-    """Operational-space inverse dynamics with the exact model, no friction compensation."""
+def _inverse_dynamics(model: SymbolicModel, structure: LoopStructure, layout: ParameterLayout) -> ca.Function:
+    """Operational-space inverse dynamics with the model at π_model, no friction compensation."""
     q, dq, t, s = _symbols(model, 1)
-    k = _tracking(model, q, dq, t, traj)
-    f = model.functions
-    a_cmd = k["xddot_d"] + ca.DM(cfg.kv) * k["e_dot"] + ca.DM(cfg.kp) * k["e"]
-    F = f["Mx"](q) @ a_cmd + f["Bx"](q, dq) @ k["xdot"] + f["gx"](q)
-    tau = k["J"].T @ F
-    return ControllerFunction("id", _function(q, dq, t, s, tau, s, ca.SX.zeros(N_DIAG)), np.zeros(1))
+    p, v = layout.symbols()
+    k = _tracking(model, q, dq, t, _symbolic_circle(v, structure.ramped))
+    op = _operational(model, q, dq, v["pi_model"])
+    a_cmd = k["xddot_d"] + v["kv"] * k["e_dot"] + v["kp"] * k["e"]
+    F = op["Mx"] @ a_cmd + op["Bx"] @ k["xdot"] + op["gx"]
+    return _function(q, dq, t, s, p, k["J"].T @ F, s, ca.SX.zeros(N_DIAG))
 
 
-def pd_gravity(model: SymbolicModel, traj: Circle, cfg: PDGravityConfig) -> ControllerFunction:
-    """PD in the operational space plus the model's joint gravity: τ = Jᵀ(Kp e + Kv ė) + g(q)."""
+def _pd_gravity(model: SymbolicModel, structure: LoopStructure, layout: ParameterLayout) -> ca.Function:
+    """PD in the operational space plus the model's joint gravity: τ = Jᵀ(Kp e + Kv ė) + g(q; π_model)."""
     q, dq, t, s = _symbols(model, 1)
-    k = _tracking(model, q, dq, t, traj)
-    tau = k["J"].T @ (ca.DM(cfg.kp) * k["e"] + ca.DM(cfg.kv) * k["e_dot"]) + model.functions["g"](q)
-    return ControllerFunction("pdg", _function(q, dq, t, s, tau, s, ca.SX.zeros(N_DIAG)), np.zeros(1))
+    p, v = layout.symbols()
+    k = _tracking(model, q, dq, t, _symbolic_circle(v, structure.ramped))
+    tau = k["J"].T @ (v["kp"] * k["e"] + v["kv"] * k["e_dot"]) + model.functions["g_p"](q, v["pi_model"])
+    return _function(q, dq, t, s, p, tau, s, ca.SX.zeros(N_DIAG))
 
 
 def _sigmoid(x):
     return 1 / (1 + ca.exp(-x))
 
 
-def nn_adaptive(model: SymbolicModel, traj: Circle, cfg: NNConfig, control_period: float) -> ControllerFunction:
+def _nn_adaptive(model: SymbolicModel, structure: LoopStructure, layout: ParameterLayout) -> ca.Function:
     """The paper's NN controller (14)-(15) with weight laws (38)-(45); uses no model knowledge.
 
     It reads only q, q̇ (through the forward kinematics and Jacobian that every operational
     space controller needs to measure x and ẋ), the trajectory and its own weights.
     """
     n = model.nv
-    layout = nn_layout(n, cfg)
-    sl = layout.slices()
+    nl = nn_layout(n, NNConfig(hidden=structure.hidden))
+    sl = nl.slices()
     q, dq, t, s = _symbols(model, sl["size"])
-    k = _tracking(model, q, dq, t, traj)
-    lam, lam_i, kv = ca.DM(cfg.lam), ca.DM(cfg.lam_i), ca.DM(cfg.kv)
+    p, v = layout.symbols()
+    k = _tracking(model, q, dq, t, _symbolic_circle(v, structure.ramped))
+    lam, lam_i, kv, kappa = v["lam"], v["lam_i"], v["kv"], v["kappa"]
     eint = s[sl["eint"]]
     e, e_dot = k["e"], k["e_dot"]
     r = e_dot + lam * e + lam_i * eint                         # (15)
@@ -115,7 +184,7 @@ def nn_adaptive(model: SymbolicModel, traj: Circle, cfg: NNConfig, control_perio
     ds_parts = [e]
     diag_w, diag_v = [], []
     for idx, net in enumerate(NETWORKS):
-        kh, l, m = layout.hidden[idx], layout.inputs[idx], layout.outputs[idx]
+        kh, l, m = nl.hidden[idx], nl.inputs[idx], nl.outputs[idx]
         W = ca.reshape(s[sl[f"W_{net}"]], kh, m)
         V = ca.reshape(s[sl[f"V_{net}"]], l, kh)
         sigma = _sigmoid(V.T @ z[net])                        # hidden layer, (18)-(20)
@@ -127,26 +196,97 @@ def nn_adaptive(model: SymbolicModel, traj: Circle, cfg: NNConfig, control_perio
             F += ca.reshape(y, n, n) @ xdot_r
         else:
             F += y
-        Fg, Gg = cfg.F[idx], cfg.G[idx]
-        dW = Fg * (sigma @ regressor[net].T - cfg.kappa * r_norm * W)                  # (38) (40) (42) (44)
-        dV = Gg * (z[net] @ (sigma_prime * (W @ regressor[net])).T - cfg.kappa * r_norm * V)  # (39) (41) (43) (45)
+        Fg, Gg = v["F"][idx], v["G"][idx]
+        dW = Fg * (sigma @ regressor[net].T - kappa * r_norm * W)                  # (38) (40) (42) (44)
+        dV = Gg * (z[net] @ (sigma_prime * (W @ regressor[net])).T - kappa * r_norm * V)  # (39) (41) (43) (45)
         ds_parts += [ca.vec(dW), ca.vec(dV)]
         diag_w.append(ca.norm_fro(W))
         diag_v.append(ca.norm_fro(V))
     tau = k["J"].T @ F
-    s_next = s + control_period * ca.vertcat(*ds_parts)
+    s_next = s + v["dt"] * ca.vertcat(*ds_parts)
     diag = ca.vertcat(*diag_w, *diag_v, ca.norm_2(r))
-    return ControllerFunction("nn", _function(q, dq, t, s, tau, s_next, diag), nn_initial_state(n, cfg))
+    return _function(q, dq, t, s, p, tau, s_next, diag)
 
 
-def plant_step(model: SymbolicModel, h: float) -> ca.Function:
-    """One classical RK4 step of length h (s) of q̈ = aba(q, q̇, τ − τf(q̇)), τ held."""
+def _zero_torque(model: SymbolicModel, structure: LoopStructure, layout: ParameterLayout) -> ca.Function:
+    """τ = 0: the free plant, for conservation checks."""
+    q, dq, t, s = _symbols(model, 1)
+    p, _ = layout.symbols()
+    return _function(q, dq, t, s, p, ca.SX.zeros(model.nv), s, ca.SX.zeros(N_DIAG))
+
+
+_BUILDERS = {"id": _inverse_dynamics, "pdg": _pd_gravity, "nn": _nn_adaptive, "zero": _zero_torque}
+
+
+def controller_function(model: SymbolicModel, structure: LoopStructure) -> ParametricFunction:
+    """``ctrl(q, dq, t, s, p)`` of ``structure.controller`` ('id', 'pdg', 'nn' or 'zero')."""
+    layout = controller_layout(model, structure)
+    return ParametricFunction(_BUILDERS[structure.controller](model, structure, layout), layout)
+
+
+def controller_values(controller: str, config: Config, traj: Circle, pi_model) -> dict[str, object]:
+    """The numbers of :func:`controller_layout` for ``config`` (``pi_model``: π of the model)."""
+    c = config.controllers
+    if controller == "id":
+        return {"kp": c.id.kp, "kv": c.id.kv, "pi_model": pi_model, **trajectory_values(traj)}
+    if controller == "pdg":
+        return {"kp": c.pdg.kp, "kv": c.pdg.kv, "pi_model": pi_model, **trajectory_values(traj)}
+    if controller == "nn":
+        nn = c.nn
+        return {"kv": nn.kv, "lam": nn.lam, "lam_i": nn.lam_i, "F": nn.F, "G": nn.G, "kappa": nn.kappa,
+                "dt": 1.0 / config.simulation.control_rate, **trajectory_values(traj)}
+    if controller == "zero":
+        return {}
+    raise ConfigError(f"unknown controller {controller!r} (known: {', '.join(CONTROLLER_KINDS)})")
+
+
+def controller_initial_state(controller: str, n: int, config: Config) -> np.ndarray:
+    """s0: the NN's zero integral and seeded weights (:func:`~ospnn.symbolic.problem.nn_initial_state`);
+    one unused zero for the controllers without state."""
+    return nn_initial_state(n, config.controllers.nn) if controller == "nn" else np.zeros(1)
+
+
+# ----------------------------------------------------------------------------- plant and observation
+
+
+def plant_layout(model: SymbolicModel, structure: LoopStructure) -> ParameterLayout:
+    """The parameter layout of ``plant_step``: the RK4 step, the friction values, π_plant."""
     n = model.nv
-    q, dq, tau = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("tau", n)
-    fd = model.functions["forward_dynamics"]
+    friction = ()
+    if structure.friction:
+        friction = (vector("friction.viscous", n, "N m s/rad"), vector("friction.coulomb_pos", n, "N m"),
+                    vector("friction.coulomb_neg", n, "N m", "magnitude"),
+                    vector("friction.stiction_pos", n, "N m"),
+                    vector("friction.stiction_neg", n, "N m", "magnitude"),
+                    scalar("friction.decay", "s^2/rad^2", "Stribeck: exp(-decay dq^2)"),
+                    *(() if structure.exact_sign else
+                      (scalar("friction.sign_smoothing_velocity", "rad/s", "sgn(v) = tanh(v / this)"),)))
+    return ParameterLayout("plant_step", (
+        scalar("h", "s", "RK4 step: control period / substeps"), *friction,
+        vector("pi_plant", dynamic_parameter_count(model), "kg, kg m, kg m^2", "the plant's dynamic parameters"),
+    ))
 
-    def rate(x, v):
-        return v, fd(x, v, tau)
+
+def plant_step(model: SymbolicModel, structure: LoopStructure) -> ParametricFunction:
+    """One classical RK4 step of length h of q̈ = aba(q, q̇, τ − τf(q̇); π_plant), τ held."""
+    n = model.nv
+    layout = plant_layout(model, structure)
+    q, dq, tau = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("tau", n)
+    p, v = layout.symbols()
+    h, pi = v["h"], v["pi_plant"]
+    aba = model.functions["aba_p"]
+    if structure.friction:
+        symbols = FrictionSymbols(
+            viscous=v["friction.viscous"], coulomb_pos=v["friction.coulomb_pos"],
+            coulomb_neg=v["friction.coulomb_neg"], stiction_pos=v["friction.stiction_pos"],
+            stiction_neg=v["friction.stiction_neg"], decay=v["friction.decay"],
+            sign_smoothing_velocity=None if structure.exact_sign else v["friction.sign_smoothing_velocity"])
+
+        def rate(x, w):
+            return w, aba(x, w, tau - friction_expression(w, symbols), pi)
+    else:
+        def rate(x, w):
+            return w, aba(x, w, tau, pi)
 
     k1q, k1v = rate(q, dq)
     k2q, k2v = rate(q + h / 2 * k1q, dq + h / 2 * k1v)
@@ -154,33 +294,45 @@ def plant_step(model: SymbolicModel, h: float) -> ca.Function:
     k4q, k4v = rate(q + h * k3q, dq + h * k3v)
     q_next = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
     dq_next = dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-    return ca.Function("plant_step", [q, dq, tau], [q_next, dq_next], ["q", "dq", "tau"], ["q_next", "dq_next"])
+    f = ca.Function("plant_step", [q, dq, tau, p], [q_next, dq_next], ["q", "dq", "tau", "p"], ["q_next", "dq_next"],
+                    FUNCTION_OPTIONS)
+    return ParametricFunction(f, layout)
 
 
-def observe(model: SymbolicModel, traj: Circle) -> ca.Function:
-    """observe(q, t) -> (x, xd, e): true position (m), desired position (m), pose error (m, rad)."""
+def plant_values(structure: LoopStructure, config: Config, friction: FrictionParameters, pi_plant) -> dict[str, object]:
+    """The numbers of :func:`plant_layout`: h from ``config``, ``friction`` (joint side, as
+    :func:`ospnn.symbolic.friction.friction_values` gives them) and π_plant."""
+    sim = config.simulation
+    values: dict[str, object] = {"h": 1.0 / sim.control_rate / sim.substeps, "pi_plant": pi_plant}
+    if structure.friction:
+        values.update({
+            "friction.viscous": friction.viscous, "friction.coulomb_pos": friction.coulomb_pos,
+            "friction.coulomb_neg": friction.coulomb_neg, "friction.stiction_pos": friction.stiction_pos,
+            "friction.stiction_neg": friction.stiction_neg, "friction.decay": friction.decay,
+        })
+        if not structure.exact_sign:
+            values["friction.sign_smoothing_velocity"] = friction.sign_smoothing_velocity
+    return values
+
+
+def observe_layout(structure: LoopStructure) -> ParameterLayout:
+    """The parameter layout of ``observe``: the trajectory."""
+    return ParameterLayout("observe", trajectory_entries(structure.ramped))
+
+
+def observe(model: SymbolicModel, structure: LoopStructure) -> ParametricFunction:
+    """observe(q, t, p) -> (x, xd, e): true position (m), desired position (m), pose error (m, rad)."""
+    layout = observe_layout(structure)
     q, t = ca.SX.sym("q", model.nv), ca.SX.sym("t")
+    p, v = layout.symbols()
+    traj = _symbolic_circle(v, structure.ramped)
     p_d, _, _ = circle(t, traj, ca)
     x = model.functions["fk"](q)[0:3, 3]
-    e = model.functions["pose_error"](q, p_d, ca.DM(traj.R_des))
-    return ca.Function("observe", [q, t], [x, p_d, e], ["q", "t"], ["x", "xd", "e"])
+    e = model.functions["pose_error"](q, p_d, traj.R_des)
+    f = ca.Function("observe", [q, t, p], [x, p_d, e], ["q", "t", "p"], ["x", "xd", "e"], FUNCTION_OPTIONS)
+    return ParametricFunction(f, layout)
 
 
-def zero_torque(model: SymbolicModel) -> ControllerFunction:
-    """τ = 0: the free plant, for conservation checks."""
-    q, dq, t, s = _symbols(model, 1)
-    return ControllerFunction("zero", _function(q, dq, t, s, ca.SX.zeros(model.nv), s, ca.SX.zeros(N_DIAG)), np.zeros(1))
-
-
-def controller_function(name: str, model: SymbolicModel, traj: Circle, config) -> ControllerFunction:
-    """The named controller ('id', 'pdg', 'nn' or 'zero') built from the configuration."""
-    c = config.controllers
-    if name == "id":
-        return inverse_dynamics(model, traj, c.id)
-    if name == "pdg":
-        return pd_gravity(model, traj, c.pdg)
-    if name == "nn":
-        return nn_adaptive(model, traj, c.nn, 1.0 / config.simulation.control_rate)
-    if name == "zero":
-        return zero_torque(model)
-    raise ValueError(f"unknown controller {name!r} (known: id, pdg, nn, zero)")
+def observe_values(traj: Circle) -> dict[str, object]:
+    """The numbers of :func:`observe_layout`."""
+    return trajectory_values(traj)

@@ -23,7 +23,7 @@ from typing import Sequence, Union
 import casadi as ca
 
 from ospnn.core import progress
-from ospnn.core.cache import building_entry, cache_root, content_key, verify_manifest, write_manifest
+from ospnn.core.cache import building_entry, cache_root, content_key, single_builder, verify_manifest, write_manifest
 from ospnn.core.errors import OspnnError
 
 GENERATED = "ospnn_generated"  # ospnn_generated.c / .h
@@ -86,35 +86,38 @@ def build_library(name: str, functions: list[ca.Function], extra_sources: Sequen
     manifest = verify_manifest(folder)
     if manifest is not None:
         return BuiltLibrary(folder, folder / LIBRARY, False, manifest)
-    with building_entry(folder) as tmp:
-        t0 = time.perf_counter()
-        gen = ca.CodeGenerator(f"{GENERATED}.c", {"with_header": True})
-        for f in functions:
-            gen.add(f)
-        gen.generate(str(tmp) + os.sep)
-        for file_name, text in sources.items():
-            (tmp / file_name).write_text(text, encoding="utf-8")
-        t_gen = time.perf_counter() - t0
-        c_files = [f"{GENERATED}.c", *(n for n in sources if n.endswith(".c"))]
-        size_kb = sum((tmp / c).stat().st_size for c in c_files) / 1024
-        cmd = [cc, *CFLAGS, *c_files, "-o", LIBRARY, "-lm"]
-        with progress.step(f"compiling {name} ({size_kb:.0f} kB of C) with {' '.join(CFLAGS)}"):
-            t1 = time.perf_counter()
-            done = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
-            t_cc = time.perf_counter() - t1
-        if done.returncode != 0:
-            raise CodegenError(f"compiling {name} failed:\n{' '.join(cmd)}\n{done.stderr[-4000:]}")
-        manifest = {
-            "name": name,
-            "functions": [f.name() for f in functions],
-            "command": cmd,
-            "compiler": cc_version,
-            "casadi": ca.__version__,
-            "generate_seconds": t_gen,
-            "compile_seconds": t_cc,
-            "c_kilobytes": size_kb,
-        }
-        write_manifest(tmp, manifest)
+    with single_builder(folder, f"the C of {name}") as needed:
+        if not needed:  # another process compiled it meanwhile
+            return BuiltLibrary(folder, folder / LIBRARY, False, verify_manifest(folder))
+        with building_entry(folder) as tmp:
+            t0 = time.perf_counter()
+            gen = ca.CodeGenerator(f"{GENERATED}.c", {"with_header": True})
+            for f in functions:
+                gen.add(f)
+            gen.generate(str(tmp) + os.sep)
+            for file_name, text in sources.items():
+                (tmp / file_name).write_text(text, encoding="utf-8")
+            t_gen = time.perf_counter() - t0
+            c_files = [f"{GENERATED}.c", *(n for n in sources if n.endswith(".c"))]
+            size_kb = sum((tmp / c).stat().st_size for c in c_files) / 1024
+            cmd = [cc, *CFLAGS, *c_files, "-o", LIBRARY, "-lm"]
+            with progress.step(f"compiling {name} ({size_kb:.0f} kB of C) with {' '.join(CFLAGS)}"):
+                t1 = time.perf_counter()
+                done = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+                t_cc = time.perf_counter() - t1
+            if done.returncode != 0:
+                raise CodegenError(f"compiling {name} failed:\n{' '.join(cmd)}\n{done.stderr[-4000:]}")
+            manifest = {
+                "name": name,
+                "functions": [f.name() for f in functions],
+                "command": cmd,
+                "compiler": cc_version,
+                "casadi": ca.__version__,
+                "generate_seconds": t_gen,
+                "compile_seconds": t_cc,
+                "c_kilobytes": size_kb,
+            }
+            write_manifest(tmp, manifest)
     manifest = verify_manifest(folder)
     return BuiltLibrary(folder, folder / LIBRARY, True, manifest)
 

@@ -1,6 +1,6 @@
 """The ``ospnn`` command line, the only place arguments are parsed.
 
-Commands: ``model``, ``simulate``, ``bench``, ``verify``, ``report``, ``native``, ``cache``
+Commands: ``model``, ``simulate``, ``bench``, ``verify``, ``report``, ``sweep``, ``native``, ``cache``
 (``ospnn <command> --help``); also ``python -m ospnn``.
 
 Exit status: 0 on success; 1 when a run diverged or a checked property fails (a result, printed
@@ -203,6 +203,31 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    from ospnn.sim.sweep import (SweepError, default_db, load_spec, plan_sweep, plural, read_sweep, run_sweep,
+                                 write_plots)
+
+    spec = load_spec(args.spec)
+    if args.scheduler and args.workers is not None:
+        raise SweepError(f"--workers {args.workers} applies to the local cluster; the cluster at "
+                         f"--scheduler {args.scheduler} has its own workers")
+    db = output_file(args.db, "--db", create_parents=True) if args.db else default_db(spec)
+    plot_dir = output_folder(args.plot, "--plot") if args.plot else None
+    _require_six_joints(spec.base)
+    plan = plan_sweep(spec)
+    print(plan.describe(), flush=True)
+    result = run_sweep(plan, db, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
+    where = args.scheduler or plural(result.workers, "local worker")
+    print(f"{plural(result.recorded, 'run')} recorded, {result.skipped} already in the database, on {where} "
+          f"in {result.wall_s:.1f} s")
+    print("rows by status: " + ", ".join(f"{s} {n}" for s, n in sorted(result.statuses.items())))
+    print(f"results in {result.db} (table runs; ospnn.sim.sweep.read_sweep or pandas.read_sql)")
+    if plot_dir is not None:
+        paths = write_plots(read_sweep(result.db), plot_dir)
+        print(f"figures in {plot_dir}: {len(paths)} files")
+    return 0 if result.all_completed else 1
+
+
 def _cmd_native(args) -> int:
     from ospnn.symbolic import native
 
@@ -217,7 +242,7 @@ def cache_usage() -> dict:
     root = cache_root()
     kinds = {}
     for kind in sorted(p for p in root.iterdir() if p.is_dir()):
-        kinds[kind.name] = {"entries": sum(1 for _ in kind.iterdir()), "bytes": _tree_bytes(kind)}
+        kinds[kind.name] = {"entries": sum(1 for e in kind.iterdir() if not e.name.startswith(".")), "bytes": _tree_bytes(kind)}
     return {"folder": str(root), "kinds": kinds, "total_bytes": sum(k["bytes"] for k in kinds.values())}
 
 
@@ -273,7 +298,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/simulate", help="output folder (default out/simulate)")
     p.set_defaults(run=_cmd_simulate)
 
-    p = sub.add_parser("bench", help="benchmark the compiled loop against the Python reference")
+    p = sub.add_parser("bench", help="benchmark the compiled loop: run-time parameters against baked, "
+                                       "compiles after a change, the Python reference and MuJoCo (if installed)")
     p.add_argument("--config", default=None, help="TOML configuration file")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(run=_cmd_bench)
@@ -293,6 +319,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=None, help="samples of the region (default 2000)")
     p.add_argument("--seed", type=int, default=None, help="sampling seed (default 0)")
     p.set_defaults(run=_cmd_verify)
+
+    p = sub.add_parser("sweep", help="run a family of simulations (grid and random axes) on Dask, rows in SQLite",
+                       description="Run every (point, controller) of a sweep spec on a local Dask cluster "
+                                   "(default: one worker process per core) or an existing one, recording one "
+                                   "SQLite row per finished run. Exit 1 when some run did not complete.")
+    p.add_argument("spec", help="sweep spec (TOML), or a shipped example name (kappa, model-error)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on the existing Dask cluster at this scheduler address (tcp://host:port)")
+    p.add_argument("--db", default=None, help="SQLite file (default: <spec name>.sqlite beside the spec)")
+    p.add_argument("--resume", action="store_true", help="skip the runs already in the database")
+    p.add_argument("--plot", default=None, metavar="DIR", help="write figures of the results into this folder")
+    p.set_defaults(run=_cmd_sweep)
 
     p = sub.add_parser("native", help="build the native component now (otherwise built on first use)")
     p.set_defaults(run=_cmd_native)

@@ -31,7 +31,8 @@ from ospnn.core import progress
 from ospnn.core.cache import write_atomic
 from ospnn.core.config import Config, with_scenario
 from ospnn.reports.inputs import Unavailable, config_toml, crosscheck, versions
-from ospnn.sim.bench import COMPILED_SECONDS, REFERENCE_SECONDS, BenchFigures, run_bench
+from ospnn.sim.bench import (COMPILED_SECONDS, REFERENCE_SECONDS, SWEEP_NN_SECONDS, SWEEP_RUNS, BenchFigures,
+                             run_bench)
 from ospnn.sim.compiled import RunResult
 from ospnn.sim.study import RealtimeComparison, StudySummary, run_realtime, run_study
 from ospnn.symbolic.description import RobotDescription
@@ -127,6 +128,7 @@ def _optional(label: str, function: str, compute: Callable[[], T], timings: dict
 
 
 def collect(config: Config, out_pdf: Path, *, bench_seconds: tuple[float, float], bench_repeats: int,
+            bench_sweep: tuple[int, float],
             bench: BenchFigures | None, study: tuple[StudySummary, Mapping[str, RunResult]] | None,
             analysis: VerifyResult | Unavailable | None, realtime: RealtimeComparison | Unavailable | None,
             crosscheck_states: int, controllers) -> ReportInputs:
@@ -164,7 +166,8 @@ def collect(config: Config, out_pdf: Path, *, bench_seconds: tuple[float, float]
                              lambda: run_realtime(realtime_config, out_dir=paths["realtime"], extra=observer),
                              timings)
     if bench is None:
-        bench = timed("benchmark", lambda: run_bench(config, bench_seconds[0], bench_seconds[1], bench_repeats))
+        bench = timed("benchmark", lambda: run_bench(config, bench_seconds[0], bench_seconds[1], bench_repeats,
+                                                         sweep_runs=bench_sweep[0], sweep_nn_seconds=bench_sweep[1]))
     return ReportInputs(
         config=config,
         date=_dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
@@ -225,6 +228,7 @@ def write_report(inp: ReportInputs) -> Path:
 
 def build_report_with_inputs(config: Config | None = None, out_pdf: str | Path = DEFAULT_OUT, *,
            bench_seconds: tuple[float, float] | None = None, bench_repeats: int = 3,
+           bench_sweep: tuple[int, float] | None = None,
            bench: BenchFigures | None = None, study: tuple[StudySummary, Mapping[str, RunResult]] | None = None,
            analysis: VerifyResult | Unavailable | None = None,
            realtime: RealtimeComparison | Unavailable | None = None, crosscheck_states: int = 50,
@@ -235,6 +239,7 @@ def build_report_with_inputs(config: Config | None = None, out_pdf: str | Path =
     inp = collect(
         config, Path(out_pdf),
         bench_seconds=bench_seconds or (COMPILED_SECONDS, REFERENCE_SECONDS), bench_repeats=bench_repeats,
+        bench_sweep=bench_sweep or (SWEEP_RUNS, SWEEP_NN_SECONDS),
         bench=bench, study=study, analysis=analysis, realtime=realtime, crosscheck_states=crosscheck_states,
         controllers=controllers or CONTROLLERS,
     )
@@ -245,6 +250,7 @@ def build_report_with_inputs(config: Config | None = None, out_pdf: str | Path =
 
 def build_report(config: Config | None = None, out_pdf: str | Path = DEFAULT_OUT, *,
                  bench_seconds: tuple[float, float] | None = None, bench_repeats: int = 3,
+                 bench_sweep: tuple[int, float] | None = None,
                  bench: BenchFigures | None = None,
                  study: tuple[StudySummary, Mapping[str, RunResult]] | None = None,
                  analysis: VerifyResult | Unavailable | None = None,
@@ -261,6 +267,9 @@ def build_report(config: Config | None = None, out_pdf: str | Path = DEFAULT_OUT
     bench_seconds : (float, float), optional
         (compiled, Python reference) simulated seconds of the benchmark (default
         :mod:`ospnn.sim.bench`'s); ``bench_repeats`` its repeats.
+    bench_sweep : (int, float), optional
+        Runs and simulated seconds per run of the benchmark's sweep (default
+        :mod:`ospnn.sim.bench`'s: 40 runs of 20 s).
     bench, study : optional
         Precomputed results to reuse instead of running: :func:`~ospnn.sim.bench.run_bench`'s
         :class:`BenchFigures`, :func:`~ospnn.sim.study.run_study`'s (summary, runs).
@@ -275,6 +284,7 @@ def build_report(config: Config | None = None, out_pdf: str | Path = DEFAULT_OUT
     controllers : sequence of str, optional
         Which controllers the study runs (default all).
     """
-    return build_report_with_inputs(config, out_pdf, bench_seconds=bench_seconds, bench_repeats=bench_repeats, bench=bench,
+    return build_report_with_inputs(config, out_pdf, bench_seconds=bench_seconds, bench_repeats=bench_repeats,
+                                    bench_sweep=bench_sweep, bench=bench,
                   study=study, analysis=analysis, realtime=realtime, crosscheck_states=crosscheck_states,
                   controllers=controllers)[0]

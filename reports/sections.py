@@ -487,7 +487,7 @@ def performance_section(inp, store: FigureStore) -> list:
     out = [para("6 Performance", "H1")]
     out.append(plain(
         f"Measured in this run: the compiled closed loop over {b.compiled_seconds_simulated:g} s simulated (best "
-        f"of {inp.bench_repeats}), the pure-Python reference loop with Pinocchio numerics over "
+        f"of {b.compiled_rounds}), the pure-Python reference loop with Pinocchio numerics over "
         f"{b.reference_seconds_simulated:g} s, at {b.control_rate_hz:g} Hz with {b.substeps} RK4 steps per "
         f"period. The plant alone takes {b.plant_rk4_step_us:.2f} µs per RK4 step."))
     rows = [[CONTROLLER_NAMES[c], f"{m.compiled_us_per_step:.2f}", f"{m.compiled_real_time_factor:.1f}",

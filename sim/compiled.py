@@ -1,31 +1,47 @@
 """Run the closed loop in compiled C: describe -> generate -> build -> load -> run.
 
 Python calls the C loop once per run and receives numpy arrays; nothing in the per-step path
-is Python.
+is Python. The generated C depends on the loop's structure alone
+(:class:`~ospnn.codegen.parameters.LoopStructure`); a configuration's values reach it as four
+parameter vectors (:class:`LoopParameters`, filled by :func:`loop_parameters`), so one loaded
+library serves every gain, trajectory, seed, sensing design and set of dynamic parameters of
+its structure. :func:`build_loop` keeps loaded libraries in a process memo keyed by the
+structure and counts what it described, compiled and reused (:func:`build_counts`).
 """
 
 from __future__ import annotations
 
 import ctypes
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from ospnn.codegen import controllers as ctl
-from ospnn.codegen.estimators import estimator_function, quantisation_resolution
+from ospnn.codegen.estimators import estimator_design, estimator_parametric, quantisation_resolution
+from ospnn.codegen.parameters import LoopStructure, ParameterLayout, ParametricFunction
 from ospnn.codegen.pipeline import BuiltLibrary, CodegenError, build_library, load_library
 from ospnn.core import progress
+from ospnn.core.cache import cache_root, content_key
 from ospnn.core.config import Config
+from ospnn.core.errors import OspnnError
 from ospnn.sim.interface import HEADER_NAME, LOOP
 from ospnn.sim.scenario import Scenario
-from ospnn.symbolic.problem import N_DIAG
+from ospnn.symbolic.friction import friction_values
 from ospnn.symbolic.model import SymbolicModel
+from ospnn.symbolic.parameters import model_dynamic_parameters, plant_dynamic_parameters
+from ospnn.symbolic.problem import N_DIAG
 
 LOOP_SOURCE = Path(__file__).with_name("loop.c")
 STATUS = LOOP.status_text
 """Status code of the C loop -> its text (``"completed"``, ``"torque blow-up"``, ...)."""
+FUNCTION_ORDER = ("est", "ctrl", "plant_step", "observe")
+"""The loop's generated Functions, in the order of their parameter vectors."""
+
+
+class LoopMismatchError(OspnnError, ValueError):
+    """A run's configuration disagrees with the values its loop was built with."""
 
 
 @dataclass
@@ -65,6 +81,60 @@ def split_log(rows: np.ndarray, n: int) -> dict[str, np.ndarray]:
 
 
 @dataclass(frozen=True)
+class LoopFunctions:
+    """The four Functions of one loop structure, each with its parameter layout."""
+
+    est: ParametricFunction
+    ctrl: ParametricFunction
+    plant_step: ParametricFunction
+    observe: ParametricFunction
+
+    def all(self) -> tuple[ParametricFunction, ...]:
+        """In :data:`FUNCTION_ORDER`."""
+        return self.est, self.ctrl, self.plant_step, self.observe
+
+    def layouts(self) -> dict[str, ParameterLayout]:
+        """``{Function name: its parameter layout}``."""
+        return {name: f.layout for name, f in zip(FUNCTION_ORDER, self.all())}
+
+
+@dataclass(frozen=True)
+class LoopParameters:
+    """One configuration's run-time values for a loop: a parameter vector per Function.
+
+    ``period`` and ``substeps`` are recorded so that a run with another control rate or
+    substep count is refused (h = period / substeps and the NN's and estimators' period
+    are inside the vectors).
+    """
+
+    est: np.ndarray
+    """est's vector, shape (est layout size,)."""
+    ctrl: np.ndarray
+    """ctrl's vector: gains, trajectory, π_model (id, pdg) or the Euler step (nn)."""
+    plant_step: np.ndarray
+    """plant_step's vector: RK4 step h (s), friction values, π_plant."""
+    observe: np.ndarray
+    """observe's vector: the trajectory."""
+    period: float
+    """Control period the vectors were filled for (s)."""
+    substeps: int
+    """RK4 steps per control period the vectors were filled for."""
+
+    def vectors(self) -> tuple[np.ndarray, ...]:
+        """In :data:`FUNCTION_ORDER`."""
+        return self.est, self.ctrl, self.plant_step, self.observe
+
+    def to_dict(self) -> dict:
+        """``{Function name: list of numbers}``, with ``period`` and ``substeps``; JSON-ready."""
+        return {**{name: v.tolist() for name, v in zip(FUNCTION_ORDER, self.vectors())},
+                "period": self.period, "substeps": self.substeps}
+
+    def digest(self) -> str:
+        """Content hash of the numbers (keys the baked build)."""
+        return content_key("loop-parameters", [v.tolist() for v in self.vectors()], self.period, self.substeps)
+
+
+@dataclass(frozen=True)
 class CompiledLoop:
     """A loaded library for one controller, ready to run from any initial state."""
 
@@ -72,24 +142,132 @@ class CompiledLoop:
     built: BuiltLibrary
     lib: ctypes.CDLL
     s0: np.ndarray
+    """Initial controller state (the NN's seeded weights)."""
     se0: np.ndarray
     """Initial estimator state (at rest at the scenario's q0)."""
     resolution: np.ndarray
     """Encoder resolution per joint (rad); zeros when quantisation is off."""
+    parameters: LoopParameters
+    """The parameter vectors ``run_loop`` passes to the Functions."""
+    functions: LoopFunctions | None = None
+    """The parametric Functions the library was generated from (None for a hand-built library)."""
+    structure: LoopStructure | None = None
+    baked: bool = False
+    """True when the parameters are constants in the C (the parameter inputs are then unused)."""
 
 
-def build_loop(model: SymbolicModel, scenario: Scenario, config: Config, controller: str) -> CompiledLoop:
-    """Describe the plant, the controller and the observer; generate, build and load them."""
-    period = 1.0 / config.simulation.control_rate
-    h = period / config.simulation.substeps
-    cf = ctl.controller_function(controller, model, scenario.circle, config)
-    ef = estimator_function(model, config.sensing, period, scenario.q0)
-    observe = ctl.observe(model, scenario.circle)
-    functions = [ef.function, cf.function, ctl.plant_step(model, h), observe]
-    _check_log_widths(observe, cf.function, model.nv)
-    built = build_library(f"loop-{controller}-{ef.name}", functions, [LOOP_SOURCE, (HEADER_NAME, LOOP.header())])
-    lib = load_loop_library(built, model.nv)
-    return CompiledLoop(controller, built, lib, cf.s0, ef.s0, quantisation_resolution(model, config.sensing))
+@dataclass(frozen=True)
+class BuildCounts:
+    """What :func:`build_loop` did in this process so far."""
+
+    described: int
+    """Loops whose Functions were built and handed to the codegen pipeline (process memo misses)."""
+    compiled: int
+    """Of those, the ones gcc compiled (the rest were found in the codegen cache)."""
+    reused: int
+    """build_loop calls served by the process memo: nothing generated, nothing compiled."""
+
+    def to_dict(self) -> dict[str, int]:
+        return {"described": self.described, "compiled": self.compiled, "reused": self.reused}
+
+
+_MEMO: dict[tuple, tuple[BuiltLibrary, ctypes.CDLL, LoopFunctions]] = {}
+_COUNTS = {"described": 0, "compiled": 0, "reused": 0}
+
+
+def build_counts() -> BuildCounts:
+    """Loops described, compiled and reused by :func:`build_loop` in this process."""
+    return BuildCounts(**_COUNTS)
+
+
+def clear_loop_memo() -> None:
+    """Forget the loaded loops (the next :func:`build_loop` of each structure describes it again
+    and finds it in the codegen cache, as a new process would)."""
+    _MEMO.clear()
+
+
+def loop_functions(model: SymbolicModel, structure: LoopStructure) -> LoopFunctions:
+    """The four parametric Functions of ``structure``: nothing of a configuration's values inside."""
+    return LoopFunctions(
+        est=estimator_parametric(model, structure.estimator, structure.lpf_order),
+        ctrl=ctl.controller_function(model, structure),
+        plant_step=ctl.plant_step(model, structure),
+        observe=ctl.observe(model, structure),
+    )
+
+
+def dynamic_parameters(model: SymbolicModel, config: Config) -> tuple[np.ndarray, np.ndarray]:
+    """(π_plant, π_model) of ``config``: the plant's (with any payload) and the model's (with
+    any model error), each 10 per body then the armature."""
+    d = model.description
+    return (np.asarray(plant_dynamic_parameters(d, config), dtype=float),
+            np.asarray(model_dynamic_parameters(d, config), dtype=float))
+
+
+def loop_parameters(model: SymbolicModel, scenario: Scenario, config: Config, controller: str,
+                    functions: LoopFunctions | None = None) -> tuple[LoopParameters, np.ndarray, np.ndarray]:
+    """The parameter vectors of ``controller``'s loop under ``config``, with the initial
+    controller and estimator states: ``(LoopParameters, s0, se0)``.
+
+    ``functions`` (default: built here) supplies the layouts the numbers are packed into.
+    """
+    structure = LoopStructure.of(config, controller)
+    functions = functions or loop_functions(model, structure)
+    sim = config.simulation
+    period = 1.0 / sim.control_rate
+    pi_plant, pi_model = dynamic_parameters(model, config)
+    design = estimator_design(model, config.sensing, period, scenario.q0, pi_model)
+    friction = friction_values(model.description.friction, config.friction)
+    values = (
+        design.values,
+        ctl.controller_values(controller, config, scenario.circle, pi_model),
+        ctl.plant_values(structure, config, friction, pi_plant),
+        ctl.observe_values(scenario.circle),
+    )
+    vectors = [f.layout.pack(v) for f, v in zip(functions.all(), values)]
+    params = LoopParameters(*vectors, period=period, substeps=sim.substeps)
+    return params, ctl.controller_initial_state(controller, model.nv, config), design.s0
+
+
+def build_loop(model: SymbolicModel, scenario: Scenario, config: Config, controller: str,
+               baked: bool = False) -> CompiledLoop:
+    """The compiled loop of ``controller`` with ``config``'s values as its parameter vectors.
+
+    The generated C depends on the loop's structure alone (:class:`LoopStructure`): a loop
+    already loaded in this process for the same robot and structure is reused as it is, and a
+    new process finds it in the codegen cache, so changing a gain, the trajectory, a seed, the
+    sensing design or the dynamic parameters compiles nothing (:func:`build_counts`).
+
+    ``baked=True`` builds the same loop with this configuration's values folded into the C as
+    constants (the parameter inputs are then unused); it is keyed by the values too, so each
+    design compiles once. It measures what the parameter inputs cost.
+    """
+    structure = LoopStructure.of(config, controller)
+    d = model.description
+    robot = content_key("loop-robot", d.urdf_text, d.frame, d.nv)
+    key = (str(cache_root()), robot, structure)
+    memo = _MEMO.get(key)
+    functions = memo[2] if memo else loop_functions(model, structure)
+    params, s0, se0 = loop_parameters(model, scenario, config, controller, functions)
+    if baked:
+        key = (*key, "baked", params.digest())
+        memo = _MEMO.get(key)
+    if memo is None:
+        generated = [f.baked(v) if baked else f.function for f, v in zip(functions.all(), params.vectors())]
+        _check_log_widths(generated[FUNCTION_ORDER.index("observe")], generated[FUNCTION_ORDER.index("ctrl")],
+                          model.nv)
+        name = f"loop-{controller}-{structure.estimator}" + ("-baked" if baked else "")
+        built = build_library(name, generated, [LOOP_SOURCE, (HEADER_NAME, LOOP.header())])
+        lib = load_loop_library(built, model.nv)
+        _MEMO[key] = (built, lib, functions)
+        _COUNTS["described"] += 1
+        _COUNTS["compiled"] += int(built.compiled)
+    else:
+        built, lib, functions = memo
+        built = replace(built, compiled=False)  # ``compiled`` says what this call did
+        _COUNTS["reused"] += 1
+    return CompiledLoop(controller, built, lib, s0, se0, quantisation_resolution(model, config.sensing), params,
+                        functions, structure, baked)
 
 
 def load_loop_library(built: BuiltLibrary, n: int) -> ctypes.CDLL:
@@ -136,6 +314,18 @@ def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, 
     sim = config.simulation
     d = model.description
     n = model.nv
+    lp = loop.parameters
+    if lp.period != 1.0 / sim.control_rate or lp.substeps != sim.substeps:
+        raise LoopMismatchError(
+            f"the {loop.controller} loop was built for simulation.control_rate = {1.0 / lp.period:g} Hz and "
+            f"simulation.substeps = {lp.substeps}; this run's configuration has {sim.control_rate:g} Hz and "
+            f"{sim.substeps}: build_loop with the run's configuration")
+    vectors = [np.ascontiguousarray(v, dtype=float) for v in lp.vectors()]
+    if loop.functions is not None:  # the C reads as many numbers as the layout says
+        for name, f, v in zip(FUNCTION_ORDER, loop.functions.all(), vectors):
+            if v.shape != (f.layout.size,):
+                raise LoopMismatchError(f"{name}'s parameter vector has shape {v.shape}; its layout needs "
+                                        f"({f.layout.size},)")
     s0 = np.ascontiguousarray(loop.s0 if s0 is None else s0, dtype=float)
     n_steps = int(round(duration * sim.control_rate))
     max_rows = n_steps // sim.log_decimation + 1
@@ -153,6 +343,7 @@ def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, 
         check_limits=int(sim.stop_at_joint_limits), tau_limit=_ptr(tau_limit) if tau_limit is not None else None,
         blowup_torque=sim.blowup_torque, resolution=_ptr(resolution) if np.any(resolution > 0) else None,
         noise_std=sensing.noise_std, noise_seed=sensing.noise_seed, delay=sensing.delay_samples,
+        **{f"p_{name}": _ptr(v) for name, v in zip(("est", "ctrl", "plant", "observe"), vectors)},
     )
     result = LOOP.result_type()
     q0 = np.ascontiguousarray(q0, dtype=float)
@@ -171,7 +362,8 @@ def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, 
     cols = split_log(log[: result.rows], n)
     return RunResult(
         controller=loop.controller, status=status, t_stop=result.t_stop, detail=detail,
-        s_final=s_final, wall_s=wall, meta={"library": str(loop.built.folder), "compiled": loop.built.compiled},
+        s_final=s_final, wall_s=wall,
+        meta={"library": str(loop.built.folder), "compiled": loop.built.compiled, "baked": loop.baked},
         s_log=s_log[: result.rows] if log_state else None, **cols,
     )
 

@@ -321,6 +321,10 @@ LOOP = LoopInterface(
         Field("noise_std", "double", "position noise standard deviation (rad)"),
         Field("noise_seed", "uint64_t", "seed of the position noise"),
         Field("delay", "int", "computation delay in samples"),
+        Field("p_est", "const double *", "est's parameter vector (ospnn.codegen.estimators.estimator_layout)"),
+        Field("p_ctrl", "const double *", "ctrl's parameter vector (ospnn.codegen.controllers.controller_layout)"),
+        Field("p_plant", "const double *", "plant_step's parameter vector (ospnn.codegen.controllers.plant_layout)"),
+        Field("p_observe", "const double *", "observe's parameter vector (ospnn.codegen.controllers.observe_layout)"),
     ),
     result=(
         Field("steps_done", "long", "control periods integrated"),

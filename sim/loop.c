@@ -7,11 +7,12 @@
  * estimator; the controller sees only the estimator's output. The torque it computes is
  * applied `delay` periods later (computation delay), then saturated.
  *
- * It drives the CasADi-generated Functions of ospnn_generated.c:
- *   est(q_meas, dq_true, tau, s_est) -> (q_hat, dq_hat, s_est_next)
- *   ctrl(q, dq, t, s) -> (tau, s_next, diag)
- *   plant_step(q, dq, tau) -> (q_next, dq_next)
- *   observe(q, t) -> (x, xd, e)
+ * It drives the CasADi-generated Functions of ospnn_generated.c, each with its parameter
+ * vector (gains, trajectory, design numbers, dynamic parameters; laid out by Python) last:
+ *   est(q_meas, dq_true, tau, s_est, p_est) -> (q_hat, dq_hat, s_est_next)
+ *   ctrl(q, dq, t, s, p_ctrl) -> (tau, s_next, diag)
+ *   plant_step(q, dq, tau, p_plant) -> (q_next, dq_next)
+ *   observe(q, t, p_observe) -> (x, xd, e)
  * Log row: t, q, dq, dq_hat, x, xd, e, tau (applied), diag, at the offsets of ospnn_loop.h;
  * when s_log is not NULL the controller state at the same instants goes there.
  *
@@ -149,6 +150,7 @@ int ospnn_simulate(const ospnn_params *p, const double *q0, const double *dq0, c
     we.arg[1] = dq;
     we.arg[2] = tau; /* applied over the period that just ended */
     we.arg[3] = se;
+    we.arg[4] = p->p_est;
     we.res[0] = qh;
     we.res[1] = dqh;
     we.res[2] = se2;
@@ -158,6 +160,7 @@ int ospnn_simulate(const ospnn_params *p, const double *q0, const double *dq0, c
     wc.arg[1] = dqh;
     wc.arg[2] = &t;
     wc.arg[3] = s;
+    wc.arg[4] = p->p_ctrl;
     wc.res[0] = tau_cmd;
     wc.res[1] = s2;
     wc.res[2] = diag;
@@ -183,6 +186,7 @@ int ospnn_simulate(const ospnn_params *p, const double *q0, const double *dq0, c
       double *row = log_rows + out->rows * width;
       wo.arg[0] = q;
       wo.arg[1] = &t;
+      wo.arg[2] = p->p_observe;
       wo.res[0] = row + OSPNN_LOG_X_OFFSET(n, nd);
       wo.res[1] = row + OSPNN_LOG_XD_OFFSET(n, nd);
       wo.res[2] = row + OSPNN_LOG_E_OFFSET(n, nd);
@@ -205,6 +209,7 @@ int ospnn_simulate(const ospnn_params *p, const double *q0, const double *dq0, c
       wp.arg[0] = q;
       wp.arg[1] = dq;
       wp.arg[2] = tau;
+      wp.arg[3] = p->p_plant;
       wp.res[0] = q2;
       wp.res[1] = dq2;
       plant_step(wp.arg, wp.res, wp.iw, wp.w, 0);

@@ -2,7 +2,10 @@
 
 Nothing here uses the CasADi expressions: the plant is ``pin.aba`` with friction (6) in numpy,
 the controllers are numpy transcriptions of the equations, the pose error uses ``pin.log3``.
-Tests use it to cross-check the generated C loop; the benchmark uses it as the peer.
+Plant and model are two Pinocchio models, built from the configuration's π_plant (with any
+payload) and π_model (with any model error): the plant integrates the first, inverse dynamics
+and PD + gravity use the second. Tests use it to cross-check the generated C loop; the
+benchmark uses it as the peer.
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ from ospnn.sim.compiled import STATUS, RunResult
 from ospnn.sim.interface import LOOP
 from ospnn.sim.scenario import Scenario
 from ospnn.symbolic.description import FrictionParameters, RobotDescription
-from ospnn.symbolic.friction import signed_level
+from ospnn.symbolic.friction import friction_values, signed_level
+from ospnn.symbolic.parameters import model_dynamic_parameters, model_with_parameters, plant_dynamic_parameters
 from ospnn.symbolic.problem import N_DIAG, NETWORKS, nn_initial_state, nn_layout
 
 
@@ -32,13 +36,14 @@ def friction_numpy(dq: np.ndarray, p: FrictionParameters) -> np.ndarray:
 
 
 class _Robot:
-    """Pinocchio numeric evaluations at one state."""
+    """Pinocchio numeric evaluations at one state, for one set of dynamic parameters π."""
 
-    def __init__(self, d: RobotDescription):
+    def __init__(self, d: RobotDescription, pi: np.ndarray, friction: FrictionParameters):
         self.d = d
-        self.model = d.pin_model
+        self.model = model_with_parameters(d, pi)
         self.data = self.model.createData()
         self.fid = d.frame_id
+        self.friction = friction
 
     def pose_J(self, q):
         pin.framesForwardKinematics(self.model, self.data, q)
@@ -64,7 +69,7 @@ class _Robot:
         return pin.computeGeneralizedGravity(self.model, self.data, q)
 
     def acceleration(self, q, dq, tau):
-        return pin.aba(self.model, self.data, q, dq, tau - friction_numpy(dq, self.d.friction))
+        return pin.aba(self.model, self.data, q, dq, tau - friction_numpy(dq, self.friction))
 
 
 def _sigmoid(x):
@@ -72,7 +77,7 @@ def _sigmoid(x):
 
 
 def _controller(name: str, robot: _Robot, scenario: Scenario, config: Config):
-    """Return (ctrl(q, dq, t, s) -> (tau, s_next, diag), s0) in numpy."""
+    """Return (ctrl(q, dq, t, s) -> (tau, s_next, diag), s0) in numpy; ``robot`` is the model."""
     c = scenario.circle
     cc = config.controllers
     dt = 1.0 / config.simulation.control_rate
@@ -166,7 +171,9 @@ def reference_run(d: RobotDescription, scenario: Scenario, config: Config, contr
     sensing = config.sensing
     if sensing.estimator != "ideal" or sensing.quantise or sensing.noise_std or sensing.delay_samples:
         raise ValueError("the Python reference loop models ideal sensing only (sensing.estimator = 'ideal')")
-    robot = _Robot(d)
+    friction = friction_values(d.friction, config.friction)
+    plant = _Robot(d, plant_dynamic_parameters(d, config), friction)
+    robot = _Robot(d, model_dynamic_parameters(d, config), friction)  # what the controllers know
     ctrl, s = _controller(controller, robot, scenario, config)
     dt = 1.0 / sim.control_rate
     h = dt / sim.substeps
@@ -187,7 +194,7 @@ def reference_run(d: RobotDescription, scenario: Scenario, config: Config, contr
             tau = np.clip(tau, -tau_limit, tau_limit)
         if k % sim.log_decimation == 0:
             p_d, _, _ = circle(t, scenario.circle)
-            p, R, _ = robot.pose_J(q)
+            p, R, _ = plant.pose_J(q)
             e = np.concatenate([p_d - p, pin.log3(scenario.circle.R_des @ R.T)])
             # ideal sensing: the controller saw the true velocity
             rows.append(LOOP.row(d.nv, N_DIAG, t=t, q=q, dq=dq, dq_hat=dq, x=p, xd=p_d, e=e, tau=tau, diag=diag))
@@ -196,7 +203,7 @@ def reference_run(d: RobotDescription, scenario: Scenario, config: Config, contr
             break
         s = s_next
         for _ in range(sim.substeps):
-            q, dq = _rk4_step(robot, q, dq, tau, h)
+            q, dq = _rk4_step(plant, q, dq, tau, h)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             status, t_stop = LOOP.code("NONFINITE"), (k + 1) * dt
             break

@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from ospnn.core import progress
-from ospnn.core.cache import building_entry, cache_root, content_key, verify_manifest, write_manifest
+from ospnn.core.cache import building_entry, cache_root, content_key, single_builder, verify_manifest, write_manifest
 from ospnn.core.config import Config, ModelConfig
 from ospnn.core.errors import OspnnError
 from ospnn.symbolic import native
@@ -25,10 +25,18 @@ from ospnn.symbolic.description import ModelError, RobotDescription, load_descri
 from ospnn.symbolic.friction import friction_expression
 from ospnn.symbolic.operational import operational_terms, pose_error
 
-DERIVED_BY_NATIVE = ("M", "C", "g", "rnea", "aba", "fk", "J", "Jdot")
-DERIVATION_VERSION = 1  # bump when the meaning of a cached entry changes
+PARAMETRIC_BY_NATIVE = ("M_p", "C_p", "g_p", "rnea_p", "aba_p")
+"""The joint-space Functions with the dynamic parameters pi as their last input: ``M_p(q, pi)``,
+``C_p(q, dq, pi)``, ``g_p(q, pi)``, ``rnea_p(q, dq, ddq, pi)``, ``aba_p(q, dq, tau, pi)``.
+pi has 10 numbers per body (Pinocchio's ``Inertia.toDynamicParameters()`` order, about the
+joint frame) then the nv armatures: layout in :mod:`ospnn.symbolic.parameters`."""
+DERIVED_BY_NATIVE = ("M", "C", "g", "rnea", "aba", "fk", "J", "Jdot", *PARAMETRIC_BY_NATIVE)
+DERIVATION_VERSION = 2  # bump when the meaning of a cached entry changes
 OPERATIONAL_FUNCTIONS = ("Mx", "Bx", "gx", "fx", "Mx_dot")
 """The operational-space Functions, eqs. (2)-(5): they need a square J, i.e. exactly nv = 6."""
+PARAMETRIC_OPERATIONAL_FUNCTIONS = ("Mx_p", "Bx_p", "gx_p")
+"""Mx, Bx, gx of the dynamic parameters pi (last input), for the model-based controllers that
+use the model's parameters; like :data:`OPERATIONAL_FUNCTIONS`, only for nv = 6."""
 
 
 class ModelInputError(OspnnError, ValueError):
@@ -76,6 +84,11 @@ class SymbolicModel:
     The operational-space terms (:data:`OPERATIONAL_FUNCTIONS`) exist only for nv = 6; for
     any other robot their accessors and ``functions`` lookups raise
     :class:`OperationalSpaceError`.
+
+    ``functions`` also holds the parametric forms (:data:`PARAMETRIC_BY_NATIVE`,
+    :data:`PARAMETRIC_OPERATIONAL_FUNCTIONS`): the same Functions with the dynamic parameters
+    pi, shape (10 (njoints − 1) + nv,), as their last input, for a plant and a model that
+    differ at run time; at the robot's nominal pi they equal the nominal ones.
     """
 
     description: RobotDescription
@@ -267,8 +280,10 @@ class _Functions(Mapping):
         try:
             return self._functions[name]
         except KeyError:
-            if name in OPERATIONAL_FUNCTIONS:
-                raise OperationalSpaceError(self._description, f"the operational-space term {name} needs") from None
+            if name in OPERATIONAL_FUNCTIONS or name in PARAMETRIC_OPERATIONAL_FUNCTIONS:
+                raise OperationalSpaceError(
+                    self._description, f"the operational-space term {name} needs"
+                ) from None
             raise
 
     def __contains__(self, name: object) -> bool:
@@ -296,16 +311,18 @@ def _joint_space_functions(description: RobotDescription):
     if verify_manifest(entry) is None:
         if entry.exists():
             progress.report(f"cache entry {entry} is corrupt or incomplete: rebuilding it")
-        status = "miss"
-        with progress.step(f"deriving {description.name} with Pinocchio on CasADi SX"):
-            with building_entry(entry) as tmp:
-                urdf_copy = tmp / "robot.urdf"
-                urdf_copy.write_text(description.urdf_text)
-                native.run_derive(urdf_copy, description.frame, description.armature.tolist(), tmp)
-                missing = [n for n in DERIVED_BY_NATIVE if not (tmp / f"{n}.casadi").is_file()]
-                if missing:
-                    raise native.NativeBuildError(f"ospnn-derive wrote no {', '.join(missing)}")
-                write_manifest(tmp, {"robot": description.name, "frame": description.frame})
+        with single_builder(entry, f"the derivation of {description.name}") as needed:
+            if needed:
+                status = "miss"
+                with progress.step(f"deriving {description.name} with Pinocchio on CasADi SX"):
+                    with building_entry(entry) as tmp:
+                        urdf_copy = tmp / "robot.urdf"
+                        urdf_copy.write_text(description.urdf_text)
+                        native.run_derive(urdf_copy, description.frame, description.armature.tolist(), tmp)
+                        missing = [n for n in DERIVED_BY_NATIVE if not (tmp / f"{n}.casadi").is_file()]
+                        if missing:
+                            raise native.NativeBuildError(f"ospnn-derive wrote no {', '.join(missing)}")
+                        write_manifest(tmp, {"robot": description.name, "frame": description.frame})
     try:
         return {n: ca.Function.load(str(entry / f"{n}.casadi")) for n in DERIVED_BY_NATIVE}, status, entry
     except RuntimeError as exc:
@@ -313,7 +330,8 @@ def _joint_space_functions(description: RobotDescription):
 
 
 def _derived_functions(description: RobotDescription, base: dict) -> dict[str, ca.Function]:
-    """Friction, friction-inclusive forward dynamics and the operational-space terms."""
+    """Friction, friction-inclusive forward dynamics and the operational-space terms, nominal
+    and (``Mx_p``, ``Bx_p``, ``gx_p``) of the dynamic parameters pi."""
     nv = description.nv
     q = ca.SX.sym("q", description.nq)
     dq = ca.SX.sym("dq", nv)
@@ -341,4 +359,12 @@ def _derived_functions(description: RobotDescription, base: dict) -> dict[str, c
         out["gx"] = ca.Function("gx", [q], [terms["gx"]], ["q"], ["gx"])
         out["fx"] = ca.Function("fx", [q, dq], [terms["fx"]], ["q", "dq"], ["fx"])
         out["Mx_dot"] = ca.Function("Mx_dot", [q, dq], [terms["Mx_dot"]], ["q", "dq"], ["Mx_dot"])
+        # The same terms (same operational_terms) of the parametric M_p, C_p, g_p.
+        pi = ca.SX.sym("pi", base["g_p"].size1_in(1))
+        terms_p = operational_terms(
+            q, dq, base["M_p"](q, pi), base["C_p"](q, dq, pi), base["g_p"](q, pi), J, Jdot, tau_f
+        )
+        out["Mx_p"] = ca.Function("Mx_p", [q, pi], [terms_p["Mx"]], ["q", "pi"], ["Mx"])
+        out["Bx_p"] = ca.Function("Bx_p", [q, dq, pi], [terms_p["Bx"]], ["q", "dq", "pi"], ["Bx"])
+        out["gx_p"] = ca.Function("gx_p", [q, pi], [terms_p["gx"]], ["q", "pi"], ["gx"])
     return out

@@ -4,7 +4,9 @@ PyPI's ``pin`` has no ``pinocchio.casadi`` module, but its wheel ships Pinocchio
 the ``casadi`` wheel ships CasADi's C++ headers, Eigen and ``libcasadi``. This module compiles
 the small C++ program in ``symbolic/native/`` against exactly the installed wheels (one
 translation unit per algorithm group, in parallel), caches the binary under a key made of the
-sources, flags, compiler and wheel versions, and runs it to write serialized CasADi Functions.
+sources, flags, compiler and wheel versions, and runs it to write serialized CasADi Functions
+(each dynamics Function twice: with the robot's inertial parameters as constants, and with
+them as a symbolic input; see :func:`run_derive`).
 
 Pipeline: :func:`toolchain` (locate headers and libraries) -> :func:`ensure_built` (compile,
 link, cache) -> :func:`run_derive` (run on a URDF).
@@ -23,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ospnn.core import progress
-from ospnn.core.cache import building_entry, cache_root, content_key, verify_manifest, write_manifest
+from ospnn.core.cache import building_entry, cache_root, content_key, single_builder, verify_manifest, write_manifest
 from ospnn.core.errors import OspnnError
 
 SOURCE_DIR = Path(__file__).parent / "native"
@@ -150,66 +152,69 @@ def ensure_built(jobs: int | None = None) -> Path:
     entry = cache_root() / "native" / build_key(tc)
     if verify_manifest(entry) is not None:
         return entry / BINARY
-    flags = _compile_flags(tc)
-    jobs = jobs or os.cpu_count() or 1
-    progress.report(
-        f"building the native Pinocchio/CasADi component ({len(TRANSLATION_UNITS)} units, "
-        f"{jobs} in parallel, pin {tc.pin_version}, casadi {tc.casadi_version}) into {entry}"
-    )
-    start = time.perf_counter()
-    with building_entry(entry) as tmp:
-        def compile_one(name: str) -> tuple[str, float]:
-            t0 = time.perf_counter()
-            cmd = [tc.compiler, *flags, "-c", str(SOURCE_DIR / name), "-o", str(tmp / (name + ".o"))]
-            done = subprocess.run(cmd, capture_output=True, text=True)
-            if done.returncode != 0:
-                raise NativeBuildError(
-                    f"compiling {name} failed:\n{' '.join(cmd)}\n{done.stderr[-4000:]}"
-                )
-            return name, time.perf_counter() - t0
-
-        with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(compile_one, name) for name in TRANSLATION_UNITS]
-            for count, future in enumerate(concurrent.futures.as_completed(futures), 1):
-                name, seconds = future.result()
-                progress.report(
-                    f"  [{count}/{len(TRANSLATION_UNITS)}] {name} compiled in {seconds:.0f} s"
-                )
-        link = [
-            tc.compiler,
-            *(str(tmp / (name + ".o")) for name in TRANSLATION_UNITS),
-            "-o",
-            str(tmp / BINARY),
-            *(f"-L{p}" for p in tc.library_dirs),
-            *(f"-Wl,-rpath,{p}" for p in tc.library_dirs),
-            *(f"-l{lib}" for lib in tc.libraries),
-        ]
-        done = subprocess.run(link, capture_output=True, text=True)
-        if done.returncode != 0:
-            raise NativeBuildError(f"linking {BINARY} failed:\n{' '.join(link)}\n{done.stderr[-4000:]}")
-        for obj in tmp.glob("*.o"):
-            obj.unlink()
-        versions = _binary_versions(tmp / BINARY)
-        if versions != {"pinocchio": tc.pin_version, "casadi": tc.casadi_version}:
-            raise NativeBuildError(
-                f"{BINARY} reports {versions}, but the installed wheels are pin "
-                f"{tc.pin_version} and casadi {tc.casadi_version}"
-            )
-        wall = time.perf_counter() - start
-        # ru_maxrss of children is the largest resident set of any compiler process (KiB).
-        peak_mib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-        write_manifest(
-            tmp,
-            {
-                "build_seconds": wall,
-                "peak_child_rss_mib": peak_mib,
-                "jobs": jobs,
-                "compile_flags": flags,
-                "compiler": tc.compiler_version,
-                "versions": versions,
-            },
+    with single_builder(entry, "the native component") as needed:
+        if not needed:
+            return entry / BINARY
+        flags = _compile_flags(tc)
+        jobs = jobs or os.cpu_count() or 1
+        progress.report(
+            f"building the native Pinocchio/CasADi component ({len(TRANSLATION_UNITS)} units, "
+            f"{jobs} in parallel, pin {tc.pin_version}, casadi {tc.casadi_version}) into {entry}"
         )
-    progress.report(f"native component built in {wall:.0f} s (peak compiler memory {peak_mib:.0f} MiB)")
+        start = time.perf_counter()
+        with building_entry(entry) as tmp:
+            def compile_one(name: str) -> tuple[str, float]:
+                t0 = time.perf_counter()
+                cmd = [tc.compiler, *flags, "-c", str(SOURCE_DIR / name), "-o", str(tmp / (name + ".o"))]
+                done = subprocess.run(cmd, capture_output=True, text=True)
+                if done.returncode != 0:
+                    raise NativeBuildError(
+                        f"compiling {name} failed:\n{' '.join(cmd)}\n{done.stderr[-4000:]}"
+                    )
+                return name, time.perf_counter() - t0
+
+            with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
+                futures = [pool.submit(compile_one, name) for name in TRANSLATION_UNITS]
+                for count, future in enumerate(concurrent.futures.as_completed(futures), 1):
+                    name, seconds = future.result()
+                    progress.report(
+                        f"  [{count}/{len(TRANSLATION_UNITS)}] {name} compiled in {seconds:.0f} s"
+                    )
+            link = [
+                tc.compiler,
+                *(str(tmp / (name + ".o")) for name in TRANSLATION_UNITS),
+                "-o",
+                str(tmp / BINARY),
+                *(f"-L{p}" for p in tc.library_dirs),
+                *(f"-Wl,-rpath,{p}" for p in tc.library_dirs),
+                *(f"-l{lib}" for lib in tc.libraries),
+            ]
+            done = subprocess.run(link, capture_output=True, text=True)
+            if done.returncode != 0:
+                raise NativeBuildError(f"linking {BINARY} failed:\n{' '.join(link)}\n{done.stderr[-4000:]}")
+            for obj in tmp.glob("*.o"):
+                obj.unlink()
+            versions = _binary_versions(tmp / BINARY)
+            if versions != {"pinocchio": tc.pin_version, "casadi": tc.casadi_version}:
+                raise NativeBuildError(
+                    f"{BINARY} reports {versions}, but the installed wheels are pin "
+                    f"{tc.pin_version} and casadi {tc.casadi_version}"
+                )
+            wall = time.perf_counter() - start
+            # ru_maxrss of children is the largest resident set of any compiler process (KiB).
+            peak_mib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+            write_manifest(
+                tmp,
+                {
+                    "build_seconds": wall,
+                    "peak_child_rss_mib": peak_mib,
+                    "jobs": jobs,
+                    "compile_flags": flags,
+                    "compiler": tc.compiler_version,
+                    "versions": versions,
+                },
+            )
+        progress.report(f"native component built in {wall:.0f} s (peak compiler memory {peak_mib:.0f} MiB)")
     return entry / BINARY
 
 
@@ -225,7 +230,13 @@ def _binary_versions(binary: Path) -> dict:
 
 
 def run_derive(urdf: Path, frame: str, armature: list[float], out_dir: Path) -> None:
-    """Run the native component: write M, C, g, rnea, aba, fk, J, Jdot ``.casadi`` files."""
+    """Run the native component: write its serialized Functions as ``<name>.casadi`` files.
+
+    M, C, g, rnea, aba with the URDF's inertias and ``armature`` (kg m^2, shape (nv,)) as
+    constants; M_p, C_p, g_p, rnea_p, aba_p, the same algorithms with those as the last input
+    ``pi`` (10 dynamic parameters per body in Pinocchio's ``toDynamicParameters`` order, then
+    nv armatures); fk, J, Jdot of ``frame``.
+    """
     binary = ensure_built()
     cmd = [
         str(binary),

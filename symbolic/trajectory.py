@@ -2,6 +2,8 @@
 
 One definition serves the generated C (evaluated on CasADi symbols) and the Python reference
 loop (evaluated on floats with numpy): :func:`circle` takes the math library as an argument.
+The generated loop takes the circle's values as run-time parameters: there the circle is a
+:class:`SymbolicCircle`, each value a CasADi symbol; only whether it ramps is structure.
 """
 
 from __future__ import annotations
@@ -34,14 +36,41 @@ class Circle:
     R_des: np.ndarray
     """Constant desired orientation (rotation matrix)."""
 
+    @property
+    def ramped(self) -> bool:
+        """Whether the angular speed ramps up (``ramp_time`` > 0)."""
+        return self.ramp_time != 0
+
     def start_point(self) -> np.ndarray:
         return self.centre + self.radius * self.a
+
+
+@dataclass(frozen=True)
+class SymbolicCircle:
+    """:class:`Circle` with its values as CasADi expressions (run-time parameters of generated code).
+
+    Shapes: ``centre``, ``a``, ``b`` (3, 1) (m; dimensionless, orthonormal); ``radius`` (m),
+    ``period`` (s), ``ramp_time`` (s) scalars; ``R_des`` (3, 3). ``ramp_time`` is ``None`` for
+    a circle without ramp: that choice is structure, it removes the quintic from the expression.
+    """
+
+    centre: object
+    radius: object
+    period: object
+    ramp_time: object | None
+    a: object
+    b: object
+    R_des: object
+
+    @property
+    def ramped(self) -> bool:
+        return self.ramp_time is not None
 
 
 def phase(t, c: Circle, lib=np):
     """φ, φ̇, φ̈ (rad, rad/s, rad/s^2) at time t (s)."""
     omega = 2 * np.pi / c.period
-    if c.ramp_time == 0:
+    if not c.ramped:
         return omega * t, omega + 0 * t, 0 * t
     T = c.ramp_time
     u = lib.fmin(lib.fmax(t / T, 0), 1)
@@ -67,4 +96,6 @@ def circle(t, c: Circle, lib=np):
 def _vec(x):
     import casadi as ca
 
+    if isinstance(x, (ca.SX, ca.MX)):  # a run-time parameter already
+        return x
     return ca.DM(np.asarray(x, dtype=float))

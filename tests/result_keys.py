@@ -162,6 +162,22 @@ BENCH_JSON = frozenset({  # ospnn bench --json
     "controllers.pdg", "controllers.pdg.compiled_real_time_factor", "controllers.pdg.compiled_us_per_step",
     "controllers.pdg.python_real_time_factor", "controllers.pdg.python_us_per_step", "controllers.pdg.speedup",
     "plant_rk4_step_us", "reference_seconds_simulated", "substeps",
+    # issue 10: run-time parameters against baked, compiles after a change, the MuJoCo peer
+    "compiled_rounds", "plant_rk4_step_us_baked", "plant_rk4_ratio_to_baked", "parameterised",
+    *(f"parameterised.{c}{k}" for c in ("id", "pdg", "nn")
+      for k in ("", ".us_per_period", ".baked_us_per_period", ".ratio_to_baked")),
+    "instructions",
+    *(f"instructions.{f}{k}" for f in ("M", "C", "g", "rnea", "aba", "Mx", "Bx", "gx",
+                                       "ctrl_id", "ctrl_pdg", "ctrl_nn", "plant_step")
+      for k in ("", ".nominal", ".parametric", ".ratio")),
+    "compiles_after_change", "changes",
+    *(f"{group}.{k}" for group in ("compiles_after_change", "changes") for k in ("gain", "trajectory", "seed", "payload")),
+    "peers", "peers.mujoco",
+    *(f"peers.mujoco.{k}" for k in ("status", "detail", "us_per_period", "ospnn_us_per_period", "speedup",
+                                    "max_position_error_mm", "seconds_simulated", "mass_matrix_rel_difference",
+                                    "version", "note")),
+    # issue 11: the sweep benchmark
+    "sweep", *(f"sweep.{k}" for k in ("runs", "workers", "serial_s", "parallel_s", "speedup", "overhead_ms_per_run")),
 })
 
 VERIFY_JSON = frozenset({  # ospnn verify --json (default region)
@@ -259,6 +275,16 @@ MODEL_SUMMARY = frozenset({  # the report's .data.json model_summary
     "native_build.versions", "native_build.versions.casadi", "native_build.versions.pinocchio", "nq", "nv", "robot",
     "timings_s", "timings_s.joint_space_functions", "timings_s.load_model", "timings_s.native_build",
     "timings_s.operational_build", "urdf",
+    # issue 10: the parametric Functions (pi as the last input), their instruction counts
+    *(f"instructions.{f}_p" for f in ("M", "C", "g", "rnea", "aba", "Mx", "Bx", "gx")),
+    # issue 10: the dynamic parameters and their physical consistency (plant, model: None at the defaults)
+    "dynamic_parameters", "dynamic_parameters.size", "physical_consistency", "physical_consistency.model",
+    "physical_consistency.plant", "physical_consistency.nominal", "physical_consistency.nominal.bodies",
+    *(f"physical_consistency.nominal.bodies[].{k}" for k in (
+        "body", "com_m", "consistent", "failures", "joint", "mass_kg", "principal_moments_kgm2",
+        "pseudo_inertia_eigenvalues")),
+    *(f"physical_consistency.nominal.{k}" for k in (
+        "check_poses", "consistent", "draws", "inconsistent_bodies", "min_mass_eigenvalue", "negative_armature")),
 })
 
 CROSSCHECK = frozenset({  # the report's .data.json crosscheck

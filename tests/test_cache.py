@@ -59,7 +59,8 @@ def test_failed_derivation_leaves_no_entry(private_cache, monkeypatch):
     with pytest.raises(native.NativeBuildError, match="simulated"):
         load_model("puma560")
     derived = private_cache / "derived"
-    assert not derived.exists() or list(derived.iterdir()) == []
+    # nothing but the builders' lock file (.<key>.lock, kept so waiting processes stay exclusive)
+    assert not derived.exists() or [p.name for p in derived.iterdir() if not p.name.startswith(".")] == []
 
 
 def test_native_component_reports_the_installed_versions():
@@ -188,3 +189,47 @@ def test_unfinished_build_is_refused_and_leaves_nothing(tmp_path):
         with building_entry(final) as tmp:
             (tmp / "data.bin").write_bytes(PAYLOAD)
     assert list(tmp_path.iterdir()) == []
+
+
+def _build_once(entry: str, log: str, barrier_dir: str, parties: int) -> None:
+    """A process that builds ``entry`` under single_builder, appending to ``log`` when it builds."""
+    import time
+    from pathlib import Path
+
+    from ospnn.core.cache import building_entry, single_builder, verify_manifest, write_manifest
+
+    barrier = Path(barrier_dir)
+    (barrier / f"ready-{os.getpid()}").touch()
+    while len(list(barrier.iterdir())) < parties:  # start together
+        time.sleep(0.005)
+    if verify_manifest(Path(entry)) is not None:
+        return
+    with single_builder(Path(entry), "the test entry") as needed:
+        if needed:
+            with building_entry(Path(entry)) as tmp:
+                with open(log, "a") as fh:
+                    fh.write(f"{os.getpid()}\n")
+                time.sleep(0.3)  # long enough for the others to queue on the lock
+                (tmp / "data.txt").write_text("content")
+                write_manifest(tmp, {})
+
+
+def test_single_builder_builds_once_among_concurrent_processes(tmp_path):
+    """Three processes wanting the same entry at once: one builds, the others wait and reuse it."""
+    import multiprocessing
+
+    from ospnn.core.cache import verify_manifest
+
+    entry, log, barrier = tmp_path / "cache" / "entry", tmp_path / "builds.log", tmp_path / "barrier"
+    barrier.mkdir()
+    ctx = multiprocessing.get_context("spawn")
+    procs = [ctx.Process(target=_build_once, args=(str(entry), str(log), str(barrier), 3)) for _ in range(3)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(60)
+        assert p.exitcode == 0
+    assert len(log.read_text().split()) == 1  # built exactly once
+    assert verify_manifest(entry) is not None and (entry / "data.txt").read_text() == "content"
+    leftovers = [p.name for p in entry.parent.iterdir() if p.name != "entry" and not p.name.startswith(".")]
+    assert leftovers == []

@@ -55,3 +55,42 @@ def test_cache_default_folder_follows_xdg(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     assert main(["cache", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["folder"] == str(tmp_path / "ospnn")
+
+
+def test_model_reports_physical_consistency_of_the_published_set(capsys):
+    """The published PUMA 560 set is not physically consistent (link 1, link 3): said plainly."""
+    assert main(["model", "--json"]) == 0
+    consistency = json.loads(capsys.readouterr().out)["physical_consistency"]
+    nominal = consistency["nominal"]
+    assert not nominal["consistent"] and nominal["inconsistent_bodies"] == ["link1", "link3"]
+    assert nominal["bodies"][2]["failures"] == ["triangle inequality"]
+    assert nominal["min_mass_eigenvalue"] > 0  # M(q) positive definite all the same
+    assert consistency["plant"] is None and consistency["model"] is None  # the defaults change nothing
+    assert main(["model"]) == 0
+    out = capsys.readouterr().out
+    assert "nominal (the URDF) set (pseudo-inertia positive definite): NOT physically consistent (link1, link3)" in out
+    assert "link3" in out and "fails: triangle inequality" in out
+
+
+def test_model_with_payload_and_model_error(capsys, tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text("[plant.payload]\nmass = 2.0\ncom = [0.0, 0.0, 0.05]\n"
+                    "inertia = [1e-3, 0.0, 0.0, 1e-3, 0.0, 1.5e-3]\n"
+                    "[model_error]\nmass_scale = 1.1\nrelative_std = 0.05\nseed = 3\n")
+    assert main(["model", "--config", str(path), "--json"]) == 0
+    consistency = json.loads(capsys.readouterr().out)["physical_consistency"]
+    link6 = consistency["plant"]["bodies"][5]
+    assert link6["consistent"] and abs(link6["mass_kg"] - 2.09) < 1e-12
+    model = consistency["model"]
+    assert model["draws"] >= 1 and model["min_mass_eigenvalue"] > 0
+    assert model["bodies"][1]["mass_kg"] != consistency["nominal"]["bodies"][1]["mass_kg"]
+    assert main(["model", "--config", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "plant (with the payload) set" in out and "model (with the model error) set" in out
+
+
+def test_model_refuses_a_bad_scale_count(capsys, tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text("[model_error]\ninertia_scale = [1.0, 2.0]\n")
+    assert main(["model", "--config", str(path)]) == 2
+    assert "'model_error.inertia_scale' has 2 values, but robot 'puma560' has 6 bodies" in capsys.readouterr().err

@@ -47,22 +47,44 @@ def test_simulate_bad_config_exits_2(tmp_path, capsys):
 
 
 def test_bench_json(capsys, monkeypatch):
+    import sys
+
     import ospnn.sim.bench as bench
 
-    # the command's measurement, shortened: 1 s compiled, 0.05 s Python reference, one repeat
+    # the command's measurement, shortened: 1 s compiled, 0.05 s Python reference, one repeat, 1 s peer
     monkeypatch.setattr(bench.run_bench, "__defaults__", (1.0, 0.05, 1))
+    monkeypatch.setattr(bench.run_bench, "__kwdefaults__",
+                        {"peer_seconds": 1.0, "sweep_runs": 4, "sweep_nn_seconds": 0.2})
     assert main(["bench", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert key_paths(result) == BENCH_JSON  # the keys of before the figures were typed
+    assert key_paths(result) == BENCH_JSON  # the keys of before the figures were typed, and issue 10's
     assert result["plant_rk4_step_us"] > 0 and result["compiled_seconds_simulated"] == 1.0
     for c in ("id", "pdg", "nn"):
         m = result["controllers"][c]
         assert m["compiled_us_per_step"] > 0 and m["python_us_per_step"] > 0
         assert m["speedup"] == m["python_us_per_step"] / m["compiled_us_per_step"]
         assert m["compiled_real_time_factor"] == pytest.approx(1e6 / (m["compiled_us_per_step"] * 1000.0))
+        # the compiled figure is the loop with run-time parameters, measured beside its baked twin
+        p = result["parameterised"][c]
+        assert p["us_per_period"] == m["compiled_us_per_step"] and p["baked_us_per_period"] > 0
+        assert p["ratio_to_baked"] == p["us_per_period"] / p["baked_us_per_period"]
+    assert result["plant_rk4_ratio_to_baked"] == result["plant_rk4_step_us"] / result["plant_rk4_step_us_baked"]
+    for name, n in result["instructions"].items():
+        assert n["nominal"] > 0 and n["ratio"] == n["parametric"] / n["nominal"], name
+    # one compiled loop per structure: changing a gain, the trajectory, the seed or a payload compiles nothing
+    assert result["compiles_after_change"] == {"gain": 0, "trajectory": 0, "seed": 0, "payload": 0}
+    peer = result["peers"]["mujoco"]
+    if peer["status"] != "not installed":
+        assert peer["status"] == "measured", peer["detail"]
+        assert peer["ospnn_us_per_period"] == result["controllers"]["id"]["compiled_us_per_step"]
+        assert peer["speedup"] == peer["us_per_period"] / peer["ospnn_us_per_period"]
+        assert 0 < peer["max_position_error_mm"] < 5 and peer["seconds_simulated"] == 1.0
+    # the text form, with MuJoCo absent: said so, not a crash
+    monkeypatch.setitem(sys.modules, "mujoco", None)
     assert main(["bench"]) == 0
     table = capsys.readouterr().out
-    assert "plant alone:" in table and {"id", "pdg", "nn"} <= {line.split()[0] for line in table.splitlines()}
+    assert "plant alone:" in table and {"id", "pdg", "nn"} <= {line.split()[0] for line in table.splitlines() if line}
+    assert "peer mujoco: not installed" in table and "loops compiled when only one value changes" in table
 
 
 def test_bench_of_a_diverging_configuration_exits_1(tmp_path, capsys, monkeypatch):
@@ -70,6 +92,8 @@ def test_bench_of_a_diverging_configuration_exits_1(tmp_path, capsys, monkeypatc
     import ospnn.sim.bench as bench
 
     monkeypatch.setattr(bench.run_bench, "__defaults__", (0.5, 0.05, 1))
+    monkeypatch.setattr(bench.run_bench, "__kwdefaults__",
+                        {"peer_seconds": 0.1, "sweep_runs": 4, "sweep_nn_seconds": 0.2})
     config = tmp_path / "wild.toml"
     # a blow-up limit far below the torques the arm needs to hold itself: every run stops at once
     config.write_text("[simulation]\nblowup_torque = 1e-3\n")

@@ -24,9 +24,11 @@ from ospnn.core.config import (
 )
 from ospnn.core.errors import OspnnError
 
-# Digests computed with the dataclass implementation before the move to pydantic: the
-# resolved values (and so every cache key and report) must not change.
-DIGESTS = {None: "fe9aee5baecb", "realtime": "aa90fc372d71", "realtime-observer": "7978914d9f2d"}
+# Digests of the resolved defaults and shipped scenarios. They were those of the dataclass
+# implementation (fe9aee5baecb, aa90fc372d71, 7978914d9f2d) until issue 10 added the
+# [plant.payload] and [model_error] sections (defaults: no payload, exact model), which every
+# resolved configuration now lists; the values of the older sections did not change.
+DIGESTS = {None: "1c92ee30edb8", "realtime": "7102e1c8d270", "realtime-observer": "5e0e95622fe5"}
 
 
 def test_defaults_round_trip():
@@ -222,6 +224,14 @@ SPEC: dict[str, tuple] = {
     "sensing.kalman_jerk_std": ("float", "pos"),
     "sensing.observer_bandwidth_hz": ("float", "nyquist"),
     "sensing.observer_poles": ("floats", "unit", (3, "or-empty")),
+    "plant.payload.mass": ("float", "nonneg"),
+    "plant.payload.com": ("floats", None, 3),
+    "plant.payload.inertia": ("floats", "inertia", 6),  # positive semi-definite, triangle inequality
+    "model_error.mass_scale": ("scale", "pos"),  # a positive number, or a non-empty list of them
+    "model_error.first_moment_scale": ("scale", "pos"),
+    "model_error.inertia_scale": ("scale", "pos"),
+    "model_error.relative_std": ("float", "nonneg"),
+    "model_error.seed": ("int", "nonneg"),
 }
 
 INT64 = (-(2**63), 2**63 - 1)  # TOML integers are 64-bit
@@ -263,8 +273,45 @@ def _int(rng) -> st.SearchStrategy:
     return st.integers(rng[1], 10**9)
 
 
+@st.composite
+def _inertias(draw) -> list[float]:
+    """(ixx, ixy, ixz, iyy, iyz, izz) of a rigid body: principal moments a, b and c in
+    [|a - b|, a + b] (strictly inside, clear of rounding), in random axes."""
+    a, b = draw(st.floats(0.0, 10.0)), draw(st.floats(0.0, 10.0))
+    lo, hi = abs(a - b), a + b
+    c = lo + (hi - lo) * draw(st.floats(1e-3, 1 - 1e-3))
+    angles = [draw(st.floats(-math.pi, math.pi)) for _ in range(3)]
+    R = _rotation(*angles)
+    I = [[sum(R[i][k] * (a, b, c)[k] * R[j][k] for k in range(3)) for j in range(3)] for i in range(3)]
+    return [I[0][0], (I[0][1] + I[1][0]) / 2, (I[0][2] + I[2][0]) / 2, I[1][1], (I[1][2] + I[2][1]) / 2, I[2][2]]
+
+
+@st.composite
+def _non_rigid_inertias(draw) -> list[float]:
+    """An inertia no rigid body has: a negative principal moment, or a + b < c."""
+    a, b = draw(st.floats(1e-3, 10.0)), draw(st.floats(1e-3, 10.0))
+    if draw(st.booleans()):
+        moments = (a, b, -draw(st.floats(1e-3, 10.0)))
+    else:
+        moments = (a, b, (a + b) * draw(st.floats(1.01, 10.0)))
+    return [moments[0], 0.0, 0.0, moments[1], 0.0, moments[2]]
+
+
+def _rotation(x: float, y: float, z: float) -> list[list[float]]:
+    """Rz(z) Ry(y) Rx(x), by hand (this file stays free of the model's libraries)."""
+    cx, sx, cy, sy, cz, sz = math.cos(x), math.sin(x), math.cos(y), math.sin(y), math.cos(z), math.sin(z)
+    return [[cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx],
+            [sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx],
+            [-sy, cy * sx, cy * cx]]
+
+
 def _valid_value(spec: tuple, nyquist: float) -> st.SearchStrategy:
     kind = spec[0]
+    if kind == "scale":
+        item = _float("pos", nyquist)
+        return item | st.lists(item, min_size=1, max_size=8)
+    if spec[1:2] == ("inertia",):
+        return _inertias()
     if kind == "bool":
         return st.booleans()
     if kind == "str":
@@ -318,9 +365,9 @@ def test_valid_configuration_toml_round_trip(data, tmp_path):
             node_in, node_out = node_in.get(t, {}), node_out[t]
         if name in node_in:
             given_value, kind = node_in[name], SPEC[key][0]
-            if kind == "float":
+            if kind == "float" or (kind == "scale" and not isinstance(given_value, list)):
                 given_value = float(given_value)
-            elif kind == "floats":
+            elif kind in ("floats", "scale"):
                 given_value = [float(v) for v in given_value]
             assert node_out[name] == given_value
             assert json.dumps(node_out[name]) == json.dumps(given_value)  # types too: 1.0 is not 1
@@ -340,6 +387,8 @@ _WRONG_TYPE = {
     "floats": st.integers() | st.floats(allow_nan=False) | st.text(max_size=5) | st.booleans(),
 }
 _WRONG_TYPE["ints"] = _WRONG_TYPE["floats"]
+_WRONG_TYPE["scale"] = st.text(max_size=5) | st.booleans() | st.dictionaries(st.text(max_size=2), st.integers(),
+                                                                             min_size=1, max_size=1)
 
 
 def _out_of_range(rng, integer: bool) -> st.SearchStrategy | None:
@@ -369,8 +418,10 @@ def invalid_cases(draw) -> tuple[dict, list[str]]:
     kind = spec[0]
     section, _, name = key.rpartition(".")
     cases = ["wrong type", "unknown key", "not a table"]
-    if kind in ("float", "floats"):
+    if kind in ("float", "floats", "scale"):
         cases.append("non-finite")
+    if kind == "scale":
+        cases += ["out of range", "bad item", "item out of range"]
     if kind in ("float", "int") and _out_of_range(spec[1], kind == "int") is not None:
         cases.append("out of range")
     if kind == "str" and spec[1]:
@@ -389,6 +440,8 @@ def invalid_cases(draw) -> tuple[dict, list[str]]:
         return _nest({key: draw(_WRONG_TYPE[kind])}), [f"'{key}'"]
     if case == "non-finite":
         bad = draw(st.sampled_from([math.inf, -math.inf, math.nan]))
+        if kind == "scale":
+            return _nest({key: bad}), [f"'{key}' must be finite"]
         if kind == "float":
             return _nest({key: bad}), [f"'{key}' must be finite"]
         return _nest({key: [bad] * _length(spec[2])}), [f"'{key}[0]' must be finite"]
@@ -396,8 +449,17 @@ def invalid_cases(draw) -> tuple[dict, list[str]]:
         if kind == "str":
             return _nest({key: draw(_out_of_range(spec[1], False))}), [f"'{key}' must be one of"]
         return _nest({key: draw(_out_of_range(spec[1], kind == "int"))}), [f"'{key}'"]
-    n = _length(spec[2])
-    good = [draw(_valid_value(("float" if kind == "floats" else "int", spec[1]), 500.0)) for _ in range(n)]
+    if kind == "scale":
+        n = draw(st.integers(1, 8))
+        good = [draw(_float(spec[1], 500.0)) for _ in range(n)]
+    elif spec[1] == "inertia":
+        n = 6
+        if case == "item out of range":  # a whole inertia no rigid body has
+            return _nest({key: draw(_non_rigid_inertias())}), [f"'{key}'"]
+        good = draw(_inertias())
+    else:
+        n = _length(spec[2])
+        good = [draw(_valid_value(("float" if kind == "floats" else "int", spec[1]), 500.0)) for _ in range(n)]
     if case == "wrong length":
         wrong = draw(st.integers(1, 9).filter(lambda m: m != n))
         return _nest({key: (good * 9)[:wrong] if good else [1.0] * wrong}), [f"'{key}' needs {n} values"]
@@ -406,7 +468,8 @@ def invalid_cases(draw) -> tuple[dict, list[str]]:
     if case == "bad item":
         bad = draw(st.text(max_size=4) | st.booleans() | (st.floats(allow_nan=False) if kind == "ints" else st.nothing()))
         return _nest({key: items[:i] + [bad] + items[i + 1:]}), [f"'{key}[{i}]'"]
-    bad = draw(_out_of_range(spec[1], kind == "ints"))
+    bad = draw(_out_of_range(spec[1], kind == "ints") | (st.sampled_from([math.inf, math.nan]) if kind == "scale"
+                                                         else st.nothing()))
     return _nest({key: items[:i] + [bad] + items[i + 1:]}), [f"'{key}'", f"'{key}[{i}]'"]
 
 

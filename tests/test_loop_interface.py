@@ -17,7 +17,16 @@ from hypothesis import strategies as st
 
 from ospnn.codegen.pipeline import CodegenError, build_library
 from ospnn.core.config import Config, config_from_dict
-from ospnn.sim.compiled import LOOP_SOURCE, CompiledLoop, build_loop, load_loop_library, run_loop, split_log
+from ospnn.sim.compiled import (
+    LOOP_SOURCE,
+    CompiledLoop,
+    LoopMismatchError,
+    LoopParameters,
+    build_loop,
+    load_loop_library,
+    run_loop,
+    split_log,
+)
 from ospnn.sim.interface import C_TYPES, HEADER_NAME, LOOP, Column, Field, LoopInterface
 from ospnn.sim.scenario import make_scenario
 from ospnn.symbolic.problem import N_DIAG
@@ -61,8 +70,9 @@ def test_header_ctypes_and_library_report_agree(pdg_loop):
     sizes = _report(pdg_loop.lib)
     assert sizes == (ctypes.sizeof(LOOP.params_type), ctypes.sizeof(LOOP.result_type), LOOP.layout_hash)
     assert f"#define OSPNN_LAYOUT_HASH INT64_C({LOOP.layout_hash:#x})" in header
-    # the x86-64 / aarch64 LP64 layout of the structs, by hand: long, 6 int, double, pointers ...
-    assert sizes[:2] == (120, 40)
+    # the x86-64 / aarch64 LP64 layout of the structs, by hand: long, 6 int, double, pointers ...,
+    # then the four parameter-vector pointers
+    assert sizes[:2] == (152, 40)
     LOOP.check(pdg_loop.lib, "pdg loop", N, N_DIAG)  # offsets of every field and log column too
 
 
@@ -120,16 +130,26 @@ def test_a_mismatched_python_definition_is_refused(pdg_loop):
 
 # ----------------------------------------------------------------------------- small real loops
 
-def _tiny_functions(h: float) -> list[ca.Function]:
-    """est, ctrl, plant_step and observe with hand-checkable outputs (n = 6, nd = N_DIAG)."""
+TINY_SIZES = {"est": N, "ctrl": 2, "plant_step": 1, "observe": 3}
+"""Parameter-vector sizes of the tiny Functions: each uses its own vector, so a vector passed
+to the wrong Function shows in the log."""
+
+
+def _tiny_functions() -> list[ca.Function]:
+    """est, ctrl, plant_step and observe with hand-checkable outputs (n = 6, nd = N_DIAG), each
+    reading its parameter vector: est adds p_est to the velocity, ctrl scales q by p_ctrl[0] and
+    offsets diag by p_ctrl[1], plant_step steps by h = p_plant, observe offsets xd by p_observe."""
     q, dq, tau, t, s = (ca.SX.sym(name, size) for name, size in (("q", N), ("dq", N), ("tau", N), ("t", 1), ("s", 1)))
-    est = ca.Function("est", [q, dq, tau, s], [q, 2 * dq, s], ["q_meas", "dq_true", "tau", "s"],
+    pe, pc, pp, po = (ca.SX.sym("p", TINY_SIZES[f]) for f in ("est", "ctrl", "plant_step", "observe"))
+    est = ca.Function("est", [q, dq, tau, s, pe], [q, 2 * dq + pe, s], ["q_meas", "dq_true", "tau", "s", "p"],
                       ["q_hat", "dq_hat", "s_next"])
-    diag = ca.DM(np.arange(1.0, N_DIAG + 1)) + t
-    ctrl = ca.Function("ctrl", [q, dq, t, s], [1e-3 * q, s, diag], ["q", "dq", "t", "s"], ["tau", "s_next", "diag"])
-    plant = ca.Function("plant_step", [q, dq, tau], [q + h * dq, dq], ["q", "dq", "tau"], ["q_next", "dq_next"])
-    observe = ca.Function("observe", [q, t], [q[:3], ca.vertcat(t, 2 * t, 3 * t), ca.vertcat(q[3:], -q[3:])],
-                          ["q", "t"], ["x", "xd", "e"])
+    diag = ca.DM(np.arange(1.0, N_DIAG + 1)) + t + pc[1]
+    ctrl = ca.Function("ctrl", [q, dq, t, s, pc], [pc[0] * q, s, diag], ["q", "dq", "t", "s", "p"],
+                       ["tau", "s_next", "diag"])
+    plant = ca.Function("plant_step", [q, dq, tau, pp], [q + pp * dq, dq], ["q", "dq", "tau", "p"],
+                        ["q_next", "dq_next"])
+    observe = ca.Function("observe", [q, t, po], [q[:3], ca.vertcat(t, 2 * t, 3 * t) + po,
+                                                 ca.vertcat(q[3:], -q[3:])], ["q", "t", "p"], ["x", "xd", "e"])
     return [est, ctrl, plant, observe]
 
 
@@ -142,9 +162,11 @@ def test_every_log_column_lands_where_split_reads_it(puma, own_cache):
     """The real loop.c driving Functions with known outputs: each column of every row holds its own value."""
     cfg = config_from_dict({"simulation": {"log_decimation": 3}})
     dt = 1.0 / cfg.simulation.control_rate
-    built = build_library("interface-test", _tiny_functions(dt / cfg.simulation.substeps),
-                          [LOOP_SOURCE, (HEADER_NAME, LOOP.header())])
-    loop = CompiledLoop("tiny", built, load_loop_library(built, N), np.zeros(1), np.zeros(1), np.zeros(N))
+    built = build_library("interface-test", _tiny_functions(), [LOOP_SOURCE, (HEADER_NAME, LOOP.header())])
+    p_est, p_xd = np.linspace(-0.3, 0.2, N), np.array([0.5, -0.25, 0.125])
+    params = LoopParameters(est=p_est, ctrl=np.array([1e-3, 7.0]), plant_step=np.array([dt / cfg.simulation.substeps]),
+                            observe=p_xd, period=dt, substeps=cfg.simulation.substeps)
+    loop = CompiledLoop("tiny", built, load_loop_library(built, N), np.zeros(1), np.zeros(1), np.zeros(N), params)
     q0, dq0 = np.linspace(-0.5, 0.5, N), np.linspace(0.1, 0.6, N)
     run = run_loop(loop, puma, cfg, q0, dq0, 0.1)
     assert run.status == "completed"
@@ -153,17 +175,26 @@ def test_every_log_column_lands_where_split_reads_it(puma, own_cache):
     q = q0 + t[:, None] * dq0
     np.testing.assert_allclose(run.q, q, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(run.dq, np.tile(dq0, (t.size, 1)))
-    np.testing.assert_array_equal(run.dq_hat, np.tile(2 * dq0, (t.size, 1)))
+    np.testing.assert_array_equal(run.dq_hat, np.tile(2 * dq0 + p_est, (t.size, 1)))
     np.testing.assert_allclose(run.x, q[:, :3], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(run.xd, t[:, None] * [1, 2, 3], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(run.xd, t[:, None] * [1, 2, 3] + p_xd, rtol=0, atol=1e-15)
     np.testing.assert_allclose(run.e, np.hstack([q[:, 3:], -q[:, 3:]]), rtol=0, atol=1e-12)
     np.testing.assert_allclose(run.tau, 1e-3 * q, rtol=0, atol=1e-14)
-    np.testing.assert_allclose(run.diag, np.arange(1, N_DIAG + 1) + t[:, None], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(run.diag, np.arange(1, N_DIAG + 1) + t[:, None] + 7.0, rtol=0, atol=1e-14)
+
+
+def test_a_run_with_another_control_rate_or_substep_count_is_refused(pdg_loop, puma):
+    """The period and the RK4 step are inside the parameter vectors: the run's configuration must agree."""
+    for change, what in (({"control_rate": 500.0}, "500 Hz"), ({"substeps": 3}, "and 3")):
+        cfg = config_from_dict({"simulation": change})
+        with pytest.raises(LoopMismatchError, match=rf"built for simulation.control_rate = 1000 Hz and "
+                                                    rf"simulation.substeps = 2; .*{what}"):
+            run_loop(pdg_loop, puma, cfg, np.zeros(N), np.zeros(N), 0.01)
 
 
 def test_a_library_built_with_another_header_is_refused(own_cache):
     """loop.c compiled against a header from another definition, or a hand-edited one."""
-    functions = _tiny_functions(1e-3)
+    functions = _tiny_functions()
     other = dataclasses.replace(LOOP, result=_swap(LOOP.result, "status", "joint"))
     built = build_library("interface-test", functions, [LOOP_SOURCE, (HEADER_NAME, other.header())])
     with pytest.raises(CodegenError, match=rf"reports .* layout hash {other.layout_hash:#x}; "

@@ -16,19 +16,20 @@ from ospnn.sim.interface import LOOP
 from ospnn.sim.scenario import make_scenario
 from ospnn.symbolic import load_model
 
-# What is compiled into the C loop: controller, gains (scale of the defaults), estimator and
-# the sensing settings its design uses, control rate, RK4 substeps, friction. Every distinct
-# structure costs one compile (~7 s cold), so they come from this short list; everything the
-# loop takes at run time (duration, logging, quantisation and noise for the estimators whose
-# design ignores them, delay, limits, blow-up threshold) is drawn freely.
+# What is compiled into the C loop is its structure alone (ospnn.codegen.parameters): the
+# controller, the estimator (and the Butterworth order), the form of friction. Each distinct
+# structure costs one compile (~7 s cold), so they come from this short list; everything else
+# is a run-time parameter and is drawn freely: gains (a scale of the defaults, up to far too
+# stiff), control rate, RK4 substeps, sensing design and settings, duration, logging, delay,
+# limits, blow-up threshold.
 STRUCTURES = (
-    # controller, estimator, gain scale, control rate (Hz), substeps, friction, pinned sensing
-    ("pdg", "ideal", 1.0, 1000.0, 2, True, {}),
-    ("pdg", "diff-lpf", 3.0, 500.0, 1, False, {}),
-    ("pdg", "kalman", 0.3, 2000.0, 1, True, {"quantise": True, "noise_std": 1e-4}),
-    ("pdg", "model-observer", 100.0, 1000.0, 2, True, {}),  # far too stiff: diverges
-    ("nn", "ideal", 1.0, 1000.0, 2, False, {}),
-    ("nn", "model-observer", 0.5, 1000.0, 3, True, {}),
+    # controller, estimator, friction, pinned sensing
+    ("pdg", "ideal", True, {}),
+    ("pdg", "diff-lpf", False, {}),
+    ("pdg", "kalman", True, {"quantise": True}),
+    ("pdg", "model-observer", True, {}),
+    ("nn", "ideal", False, {}),
+    ("nn", "model-observer", True, {}),
 )
 PDG_KP = np.array([5000.0, 5000.0, 5000.0, 100.0, 100.0, 100.0])
 PDG_KV = np.array([300.0, 300.0, 300.0, 4.0, 4.0, 10.0])
@@ -36,11 +37,11 @@ NN_KV = np.array([300.0, 300.0, 300.0, 5.0, 5.0, 5.0])
 DIVERGED = {s.text for s in LOOP.statuses if s.names_joint}
 
 _plants: dict[bool, tuple] = {}
-_libraries: set = set()
+_libraries: dict[tuple, set] = {}
 
 
 def _plant(cfg, friction: bool):
-    """Model and scenario per friction setting (the only compiled-in part that changes them)."""
+    """Model and scenario per friction setting (load_model's friction follows the configuration)."""
     if friction not in _plants:
         model = load_model(config=cfg)
         _plants[friction] = model, make_scenario(model, cfg)
@@ -50,22 +51,28 @@ def _plant(cfg, friction: bool):
 @st.composite
 def configurations(draw):
     index = draw(st.integers(0, len(STRUCTURES) - 1))
-    controller, estimator, scale, rate, substeps, friction, pinned = STRUCTURES[index]
+    controller, estimator, friction, pinned = STRUCTURES[index]
     sensing = {"estimator": estimator, "delay_samples": draw(st.integers(0, 3)),
                "noise_seed": draw(st.integers(0, 2**32)),
-               "quantise": draw(st.booleans()), "noise_std": draw(st.sampled_from([0.0, 1e-5, 1e-3]))}
+               "quantise": draw(st.booleans()), "noise_std": draw(st.sampled_from([0.0, 1e-5, 1e-3])),
+               "lpf_cutoff_hz": draw(st.floats(5.0, 90.0)),
+               "observer_bandwidth_hz": draw(st.floats(5.0, 90.0)),
+               "kalman_jerk_std": draw(st.floats(10.0, 1000.0))}
     sensing.update(pinned)
     limit = draw(st.none() | st.lists(st.floats(1.0, 500.0), min_size=6, max_size=6))
     simulation = {
-        "control_rate": rate, "substeps": substeps,
+        "control_rate": draw(st.sampled_from([200.0, 500.0, 1000.0, 2000.0])),
+        "substeps": draw(st.integers(1, 3)),
         "log_decimation": draw(st.integers(1, 25)),
         "blowup_torque": draw(st.sampled_from([1e4, 300.0])),
         "stop_at_joint_limits": draw(st.booleans()),
         "joint_limit_margin": draw(st.sampled_from([0.0, 0.2])),
         **({"torque_limit": limit} if limit else {}),
     }
+    scale = draw(st.sampled_from([0.3, 1.0, 3.0, 100.0]))  # 100: far too stiff, diverges
     gains = ({"pdg": {"kp": list(scale * PDG_KP), "kv": list(scale * PDG_KV)}} if controller == "pdg"
-             else {"nn": {"kv": list(scale * NN_KV)}})
+             else {"nn": {"kv": list(min(scale, 3.0) * NN_KV), "kappa": draw(st.floats(0.005, 0.1)),
+                          "seed": draw(st.integers(0, 2**16))}})
     data = {"friction": {"enabled": friction}, "controllers": gains, "simulation": simulation, "sensing": sensing}
     return controller, config_from_dict(data), draw(st.floats(0.002, 0.3))
 
@@ -76,8 +83,9 @@ def test_any_valid_configuration_ends_with_a_status(case):
     controller, cfg, duration = case
     model, scenario = _plant(cfg, cfg.friction.enabled)
     loop = build_loop(model, scenario, cfg, controller)
-    _libraries.add(loop.built.folder)
-    assert len(_libraries) <= len(STRUCTURES)  # run-time settings never change the compiled code
+    folders = _libraries.setdefault((controller, cfg.sensing.estimator, cfg.friction.enabled), set())
+    folders.add(loop.built.folder)
+    assert len(folders) == 1  # one library per structure, whatever the values
     run = run_loop(loop, model, cfg, scenario.q0, scenario.dq0, duration)
     event(f"{controller} / {cfg.sensing.estimator}: {run.status}")  # coverage, in --hypothesis-show-statistics
 

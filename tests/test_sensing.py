@@ -139,10 +139,11 @@ def test_computation_delay_applies_the_previous_command(setup):
     loop = build_loop(model, scenario, cfg, "pdg")
     run = run_loop(loop, model, cfg, scenario.q0, scenario.dq0, 0.05)
     ctrl = ca.external("ctrl", str(loop.built.library))
+    p = loop.parameters.ctrl  # gains, trajectory and pi_model of this configuration
     for k in range(1, run.t.size):
-        expected = np.array(ctrl(run.q[k - 1], run.dq[k - 1], run.t[k - 1], np.zeros(1))[0]).ravel()
+        expected = np.array(ctrl(run.q[k - 1], run.dq[k - 1], run.t[k - 1], np.zeros(1), p)[0]).ravel()
         np.testing.assert_allclose(run.tau[k], expected, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(run.tau[0], np.array(ctrl(run.q[0], run.dq[0], 0.0, np.zeros(1))[0]).ravel())
+    np.testing.assert_allclose(run.tau[0], np.array(ctrl(run.q[0], run.dq[0], 0.0, np.zeros(1), p)[0]).ravel())
 
 
 def test_controller_sees_quantised_estimates(setup, loop_lib):

@@ -7,7 +7,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ospnn.codegen.controllers import controller_function, plant_step
 from ospnn.core.config import Config, config_from_dict
 from ospnn.sim.compiled import build_loop, run_loop, simulate
 from ospnn.sim.reference import reference_run
@@ -36,14 +35,15 @@ def test_generated_c_equals_casadi_functions(default_setup, controller):
     model, scenario, cfg = default_setup
     loop = build_loop(model, scenario, cfg, controller)
     reference = {
-        "ctrl": controller_function(controller, model, scenario.circle, cfg).function,
-        "plant_step": plant_step(model, 1.0 / (cfg.simulation.control_rate * cfg.simulation.substeps)),
+        "ctrl": (loop.functions.ctrl.function, loop.parameters.ctrl),
+        "plant_step": (loop.functions.plant_step.function, loop.parameters.plant_step),
     }
     rng = np.random.default_rng(7)
-    for name, f in reference.items():
+    for name, (f, p) in reference.items():
         compiled = ca.external(name, str(loop.built.library))
+        assert compiled.n_in() == f.n_in() and compiled.name_in(f.n_in() - 1) == "p"
         for _ in range(20):
-            args = [rng.uniform(-1, 1, f.size1_in(i)) for i in range(f.n_in())]
+            args = [rng.uniform(-1, 1, f.size1_in(i)) for i in range(f.n_in() - 1)] + [p]
             if name == "ctrl":
                 args[0] = scenario.q0 + 0.05 * args[0]  # near the circle, away from singularities
                 args[2] = rng.uniform(0, 10, 1)

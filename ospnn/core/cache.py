@@ -24,6 +24,8 @@ import uuid
 from pathlib import Path
 from typing import Callable, Iterator
 
+from ospnn.core import progress
+
 
 def cache_root() -> Path:
     """Return the cache folder (created when missing)."""
@@ -111,6 +113,33 @@ def building_entry(final: Path, valid: Callable[[Path], object | None] | None = 
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def single_builder(final: Path, what: str, valid: Callable[[Path], object | None] | None = None
+                   ) -> Iterator[bool]:
+    """Let one process at a time build ``final``; yield whether it still needs building.
+
+    Holds an exclusive ``flock`` on ``<parent>/.<name>.lock`` for the whole body. A process
+    that finds another one building the same entry says so (``what`` names it) and waits;
+    when it gets the lock the entry is usually there and valid, and it yields ``False``:
+    two sweep workers or two test processes never compile the same thing twice. Building
+    itself still goes through :func:`building_entry`, so a builder that is killed leaves no
+    entry behind and the next one starts afresh (the lock dies with its holder).
+    """
+    final = Path(final)
+    valid = verify_manifest if valid is None else valid
+    final.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(final.parent / f".{final.name}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            progress.report(f"waiting for another process building {what} ({final})")
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        yield valid(final) is None
+    finally:
+        os.close(fd)  # closing releases the lock
 
 
 @contextlib.contextmanager

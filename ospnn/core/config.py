@@ -396,6 +396,109 @@ class SensingConfig(_Section):
     model-based observer, overriding the bandwidth."""
 
 
+def _scale_value(value):
+    """A scale factor: one number for every body, or a list of one per body (checked where the
+    robot is known). Bools, strings and non-finite values are refused here, with the item."""
+
+    def number(v, item=None):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise _Invalid(f"must be a number or a list of numbers (one per body), got {v!r}", item=item)
+        if not math.isfinite(v):
+            raise _Invalid(f"must be finite, got {v!r}", item=item)
+        return float(v)
+
+    if isinstance(value, (list, tuple)):
+        if not value:
+            raise _Invalid("needs one value, or one per body, got []")
+        return tuple(number(v, i) for i, v in enumerate(value))
+    return number(value)
+
+
+Scale = Annotated[float | tuple[float, ...], BeforeValidator(_scale_value), _positive()]
+"""A positive scale factor for every body, or one per body."""
+
+
+def _rigid_body_inertia(value: tuple) -> tuple:
+    """An inertia about the centre of mass (ixx, ixy, ixz, iyy, iyz, izz): positive
+    semi-definite, and its principal moments obey the triangle inequality a + b >= c."""
+    import numpy as np  # only for this check: the configuration module stays light otherwise
+
+    ixx, ixy, ixz, iyy, iyz, izz = value
+    moments = np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
+    # rounding of the eigen-solver only: a thin disc (a + b = c) or a point mass (0) is fine
+    tol = 1e-12 * max(float(np.abs(moments).sum()), 1e-300)
+    shown = "[" + ", ".join(f"{m:.6g}" for m in moments) + "] kg m^2"
+    if moments[0] < -tol:
+        raise _Invalid(f"= {list(value)!r} is not positive semi-definite: principal moments (eigenvalues) {shown}")
+    if moments[0] + moments[1] < moments[2] - tol:
+        raise _Invalid(
+            f"= {list(value)!r} violates the triangle inequality of the principal moments: "
+            f"{moments[0]:.6g} + {moments[1]:.6g} < {moments[2]:.6g} (eigenvalues {shown}); no rigid body has it"
+        )
+    return value
+
+
+class PayloadConfig(_Section):
+    """A rigid payload held by the plant's end effector, unknown to every model.
+
+    Its inertial parameters are added to the body that carries the end-effector frame
+    (``model.frame``; the PUMA's last body) of the plant only: inverse dynamics, PD + gravity's
+    g(q) and the model-based observer keep the model's parameters (``[model_error]``). The
+    default, a zero mass, is no payload.
+    """
+
+    _key: ClassVar[str] = "plant.payload"
+
+    mass: Annotated[Number, _positive(allow_zero=True)] = 0.0
+    """Payload mass (kg); 0: no payload."""
+    com: Annotated[Numbers, _length(3, "x, y, z")] = (0.0, 0.0, 0.0)
+    """Centre of mass (m) in the end-effector frame ``model.frame``."""
+    inertia: Annotated[Numbers, _length(6, "ixx, ixy, ixz, iyy, iyz, izz"), AfterValidator(_rigid_body_inertia)] = (
+        (0.0,) * 6
+    )
+    """Inertia about the centre of mass, end-effector frame axes (kg m^2): ixx, ixy, ixz, iyy,
+    iyz, izz; positive semi-definite with principal moments obeying the triangle inequality.
+    Zero (the default): a point mass."""
+
+
+class PlantConfig(_Section):
+    """The simulated robot where it differs from the robot description (the model)."""
+
+    _key: ClassVar[str] = "plant"
+
+    payload: PayloadConfig = Field(default_factory=PayloadConfig)
+    """A rigid payload on the end effector, plant only."""
+
+
+class ModelErrorConfig(_Section):
+    """How the model used by the controllers and the observer differs from the robot.
+
+    The model's dynamic parameters (10 per body about its joint frame, Pinocchio's order
+    m, m c, I; then the armature) are the robot's nominal ones with ``mass_scale`` on m,
+    ``first_moment_scale`` on m c and ``inertia_scale`` on the six inertia entries (about the
+    joint frame), then each parameter multiplied by (1 + relative_std * N(0, 1)), drawn from
+    ``seed`` and redrawn until M(q) is positive definite at sampled poses. The scales act on
+    the parameters, not on the body as a whole: ``mass_scale`` alone also moves the centre of
+    mass; all three equal to k is a body k times denser. The defaults (scales 1, std 0) make
+    the model the nominal robot; friction is plant-only either way.
+    """
+
+    _key: ClassVar[str] = "model_error"
+
+    mass_scale: Scale = 1.0
+    """Factor on each body's mass m: one number, or one per body (in joint order)."""
+    first_moment_scale: Scale = 1.0
+    """Factor on each body's first moment m c (kg m): one number, or one per body."""
+    inertia_scale: Scale = 1.0
+    """Factor on each body's six inertia entries about its joint frame (kg m^2): one number,
+    or one per body."""
+    relative_std: Annotated[Number, _positive(allow_zero=True)] = 0.0
+    """Standard deviation of the seeded relative perturbation of every parameter (1 = 100 %);
+    0: none. Zero parameters stay zero."""
+    seed: Annotated[Integer, _positive(allow_zero=True)] = 0
+    """Seed of that perturbation (a non-negative integer)."""
+
+
 class Config(_Section):
     """All of ospnn's settings. See the section classes for each field's meaning.
 
@@ -415,6 +518,10 @@ class Config(_Section):
     """The closed loop: rates, integration, logging, divergence."""
     sensing: SensingConfig = Field(default_factory=SensingConfig)
     """What the controller measures and how velocity is estimated."""
+    plant: PlantConfig = Field(default_factory=PlantConfig)
+    """The simulated robot where it differs from the model: a payload."""
+    model_error: ModelErrorConfig = Field(default_factory=ModelErrorConfig)
+    """How the controllers' model differs from the robot (exact by default)."""
 
     @model_validator(mode="after")
     def _below_nyquist(self) -> Config:

@@ -3,16 +3,15 @@
 
 namespace ospnn_derive
 {
-  void derive_aba(const Model & model, const std::string & out_dir)
+  void derive_aba(const Variant & v, const std::string & out_dir)
   {
-    ADModel ad_model = model.cast<casadi::SX>();
-    ADData ad_data(ad_model);
-    casadi::SX q = sym_vector("q", model.nq);
-    casadi::SX dq = sym_vector("dq", model.nv);
-    casadi::SX tau = sym_vector("tau", model.nv);
-    pinocchio::aba(ad_model, ad_data, as_eigen(q), as_eigen(dq), as_eigen(tau));
+    ADData ad_data(v.model);
+    casadi::SX q = sym_vector("q", v.model.nq);
+    casadi::SX dq = sym_vector("dq", v.model.nv);
+    casadi::SX tau = sym_vector("tau", v.model.nv);
+    pinocchio::aba(v.model, ad_data, as_eigen(q), as_eigen(dq), as_eigen(tau));
     save(
-      casadi::Function("aba", {q, dq, tau}, {as_sx(ad_data.ddq)}, {"q", "dq", "tau"}, {"ddq"}),
+      make_function(v, "aba", {q, dq, tau}, {"q", "dq", "tau"}, {as_sx(ad_data.ddq)}, {"ddq"}),
       out_dir);
   }
 } // namespace ospnn_derive

@@ -6,12 +6,11 @@
 namespace ospnn_derive
 {
   void derive_kinematics(
-    const Model & model, pinocchio::FrameIndex frame, const std::string & out_dir)
+    const ADModel & ad_model, pinocchio::FrameIndex frame, const std::string & out_dir)
   {
-    ADModel ad_model = model.cast<casadi::SX>();
     ADData ad_data(ad_model);
-    casadi::SX q = sym_vector("q", model.nq);
-    casadi::SX dq = sym_vector("dq", model.nv);
+    casadi::SX q = sym_vector("q", ad_model.nq);
+    casadi::SX dq = sym_vector("dq", ad_model.nv);
     const auto rf = pinocchio::LOCAL_WORLD_ALIGNED;
 
     pinocchio::forwardKinematics(ad_model, ad_data, as_eigen(q));
@@ -21,14 +20,14 @@ namespace ospnn_derive
         "fk", {q}, {as_sx(ad_data.oMf[frame].toHomogeneousMatrix())}, {"q"}, {"pose"}),
       out_dir);
 
-    ADData::Matrix6x J(6, model.nv);
+    ADData::Matrix6x J(6, ad_model.nv);
     J.setZero();
     pinocchio::computeJointJacobians(ad_model, ad_data, as_eigen(q));
     pinocchio::updateFramePlacements(ad_model, ad_data);
     pinocchio::getFrameJacobian(ad_model, ad_data, frame, rf, J);
     save(casadi::Function("J", {q}, {as_sx(J)}, {"q"}, {"J"}), out_dir);
 
-    ADData::Matrix6x dJ(6, model.nv);
+    ADData::Matrix6x dJ(6, ad_model.nv);
     dJ.setZero();
     pinocchio::computeJointJacobiansTimeVariation(ad_model, ad_data, as_eigen(q), as_eigen(dq));
     pinocchio::updateFramePlacements(ad_model, ad_data);

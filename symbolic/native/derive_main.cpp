@@ -1,5 +1,7 @@
 // ospnn-derive: load a URDF, set the drive armature, cast the model to casadi::SX and write
-// Pinocchio's algorithms as serialized CasADi Functions.
+// Pinocchio's algorithms as serialized CasADi Functions: M, C, g, rnea, aba with the model's
+// inertias and armature as constants, M_p, C_p, g_p, rnea_p, aba_p with them as the last input
+// pi (10 dynamic parameters per body, then the nv armatures), and fk, J, Jdot.
 //
 //   ospnn-derive --urdf FILE --frame NAME --armature a1,...,anv --out DIR
 //   ospnn-derive --version
@@ -91,11 +93,18 @@ int main(int argc, char ** argv)
       return 2;
     }
     const pinocchio::FrameIndex frame_id = model.getFrameId(frame);
-    ospnn_derive::derive_inertia(model, out);
-    ospnn_derive::derive_coriolis(model, out);
-    ospnn_derive::derive_gravity_rnea(model, out);
-    ospnn_derive::derive_aba(model, out);
-    ospnn_derive::derive_kinematics(model, frame_id, out);
+    // The nominal forms (constants inside) and the parametric ones (pi as the last input),
+    // through the same algorithm instantiations.
+    const ospnn_derive::Variant nominal = ospnn_derive::nominal_variant(model);
+    const ospnn_derive::Variant parametric = ospnn_derive::parametric_variant(model);
+    for (const ospnn_derive::Variant * v : {&nominal, &parametric})
+    {
+      ospnn_derive::derive_inertia(*v, out);
+      ospnn_derive::derive_coriolis(*v, out);
+      ospnn_derive::derive_gravity_rnea(*v, out);
+      ospnn_derive::derive_aba(*v, out);
+    }
+    ospnn_derive::derive_kinematics(nominal.model, frame_id, out);
   }
   catch (const std::exception & error)
   {
