@@ -108,11 +108,17 @@ def fit_second_layer(V: np.ndarray, z: np.ndarray, Y: np.ndarray, ridge: float =
     }
 
 
+def _dims(config) -> tuple[int, int]:
+    """(joints n, task rows m) of ``config``: the centre configuration's length, 6 or 3 by ``model.task``."""
+    return len(config.trajectory.centre_configuration), (6 if config.model.task == "pose" else 3)
+
+
 def initial_first_layers(config) -> dict[str, np.ndarray]:
     """The controller's seeded V0 per network, each (l x k)."""
     cfg = config.controllers.nn
-    layout = nn_layout(6, cfg)
-    s0 = nn_initial_state(6, cfg)
+    n, m = _dims(config)
+    layout = nn_layout(n, cfg, m)
+    s0 = nn_initial_state(n, cfg, m)
     return unpack_weights(s0, layout)[1]
 
 
@@ -167,7 +173,8 @@ def run_signals(model, config, scenario, run, ideal: IdealWeights) -> dict[str, 
     if run.s_log is None:
         raise ValueError("the run must be simulated with log_state=True")
     cfg = config.controllers.nn
-    layout = nn_layout(6, cfg)
+    n, m = _dims(config)
+    layout = nn_layout(n, cfg, m)
     sl = layout.slices()
     t, q = run.t, run.q
     dq = run.dq

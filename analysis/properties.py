@@ -67,6 +67,11 @@ def _state(q, dq=None) -> dict:
     return out
 
 
+def _dimensions(model) -> tuple[int, int]:
+    """(n, m): joints and task rows (Mx is m x m; m = 6 for the pose task, n >= m)."""
+    return model.nv, int(model.functions["Mx"].size1_out(0))
+
+
 def _condition(model, q: np.ndarray) -> np.ndarray:
     sv = np.linalg.svd(batch(model.functions["J"], np.atleast_2d(q)), compute_uv=False)
     return sv[:, 0] / np.maximum(sv[:, -1], 1e-300)
@@ -82,7 +87,7 @@ def check_p1(model, region, q: np.ndarray, box_index: np.ndarray, starts: int = 
     ----------
     model : SymbolicModel
     region : ospnn.analysis.region.Region
-    q : ndarray, shape (N, 6)
+    q : ndarray, shape (N, nv)
         Sampled configurations (rad) and ``box_index`` (N,) their boxes in the region.
     starts : int
         Optimiser starts per extreme (the best samples).
@@ -98,7 +103,8 @@ def check_p1(model, region, q: np.ndarray, box_index: np.ndarray, starts: int = 
     lam, vec = np.linalg.eigh((Mx + Mx.transpose(0, 2, 1)) / 2)
     lo, hi = lam[:, 0], lam[:, -1]
     best = {"min": (float(lo.min()), q[np.argmin(lo)], "sampling"), "max": (float(hi.max()), q[np.argmax(hi)], "sampling")}
-    qs, zs = ca.SX.sym("q", 6), ca.SX.sym("z", 6)
+    n, m = _dimensions(model)
+    qs, zs = ca.SX.sym("q", n), ca.SX.sym("z", m)
     quad = ca.bilin(model.functions["Mx"](qs), zs, zs)
     x = ca.vertcat(qs, zs)
     for kind, sign, values in (("min", 1.0, lo), ("max", -1.0, hi)):
@@ -106,11 +112,11 @@ def check_p1(model, region, q: np.ndarray, box_index: np.ndarray, starts: int = 
         for k in _top(values, starts, largest=(kind == "max")):
             z0 = vec[k, :, 0] if kind == "min" else vec[k, :, -1]
             blo, bhi = region.box(int(box_index[k]))
-            xs, ok = _run(solver, np.concatenate([q[k], z0]), np.concatenate([blo, -2 * np.ones(6)]),
-                          np.concatenate([bhi, 2 * np.ones(6)]))
+            xs, ok = _run(solver, np.concatenate([q[k], z0]), np.concatenate([blo, -2 * np.ones(m)]),
+                          np.concatenate([bhi, 2 * np.ones(m)]))
             if not ok:
                 continue
-            qk = np.clip(xs[:6], blo, bhi)
+            qk = np.clip(xs[:n], blo, bhi)
             eig = np.linalg.eigvalsh(model.functions["Mx"](qk).full())
             value = eig[0] if kind == "min" else eig[-1]
             if (kind == "min" and value < best["min"][0]) or (kind == "max" and value > best["max"][0]):
@@ -130,12 +136,19 @@ def check_p1(model, region, q: np.ndarray, box_index: np.ndarray, starts: int = 
 
 
 def operational_coriolis(model, B: ca.Function | None = None) -> ca.Function:
-    """Bx(q, q̇) = [J⁻ᵀ B − Mx J̇] J⁻¹ (3) for a joint-space B(q, q̇) (default: the model's C)."""
+    """Bx(q, q̇) = [J⁻ᵀ B − Mx J̇] J⁻¹ (3) for a joint-space B(q, q̇) (default: the model's C).
+
+    For a redundant arm (nv > 6) J⁻¹ is the dynamically consistent inverse J̄ = M⁻¹ Jᵀ Mx
+    (eq. 3'). With Mx = J̄ᵀ M J̄, Ṁ = C + Cᵀ and J̄ᵀ M = Mx J, J J̄ = I (so J̄ᵀ M d/dt J̄ = −Mx J̇ J̄),
+    Ṁx = Bx + Bxᵀ for Bx = (J̄ᵀ C − Mx J̇) J̄: Ṁx − 2Bx stays skew-symmetric in the redundant case
+    (tests/test_redundant.py measures it).
+    """
     f = model.functions
-    q, dq = ca.SX.sym("q", 6), ca.SX.sym("dq", 6)
+    n, m = _dimensions(model)
+    q, dq = ca.SX.sym("q", n), ca.SX.sym("dq", n)
     B = f["C"] if B is None else B
     J = f["J"](q)
-    Jinv = ca.solve(J, ca.SX.eye(6))
+    Jinv = ca.solve(J, ca.SX.eye(m)) if n == m else f["Jbar"](q)
     Bx = (Jinv.T @ B(q, dq) - f["Mx"](q) @ f["Jdot"](q, dq)) @ Jinv
     return ca.Function("Bx", [q, dq], [Bx], ["q", "dq"], ["Bx"])
 
@@ -143,7 +156,7 @@ def operational_coriolis(model, B: ca.Function | None = None) -> ca.Function:
 def skew_residuals(Mx_dot: np.ndarray, Bx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per state: ‖sym N‖₂ / ‖N‖₂ (= max_z |zᵀNz| / (‖z‖²‖N‖₂)) and ‖sym N‖₂, N = Ṁx − 2Bx.
 
-    Inputs have shape (N, 6, 6); outputs shape (N,).
+    Inputs have shape (N, m, m) (m = 6 task rows); outputs shape (N,).
     """
     N = Mx_dot - 2 * Bx
     S = (N + N.transpose(0, 2, 1)) / 2
@@ -156,7 +169,7 @@ def check_p2(model, region, q, dq, box_index, starts: int = 1, Bx: ca.Function |
 
     Parameters
     ----------
-    q, dq : ndarray, shape (N, 6)
+    q, dq : ndarray, shape (N, nv)
         Sampled states (rad, rad/s); ``box_index`` (N,) their boxes.
     Bx : casadi.Function, optional
         Operational Coriolis matrix (q, q̇) -> 6x6 to check instead of ``model.functions["Bx"]``.
@@ -172,7 +185,8 @@ def check_p2(model, region, q, dq, box_index, starts: int = 1, Bx: ca.Function |
     ratio, sym_norm = skew_residuals(batch(Md, q, dq), batch(Bx, q, dq))
     best_ratio, at, source = float(ratio.max()), (q[np.argmax(ratio)], dq[np.argmax(ratio)]), "sampling"
     if starts > 0:
-        qs, dqs, zs = ca.SX.sym("q", 6), ca.SX.sym("dq", 6), ca.SX.sym("z", 6)
+        n, m = _dimensions(model)
+        qs, dqs, zs = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("z", m)
         N = Md(qs, dqs) - 2 * Bx(qs, dqs)
         f = -ca.bilin(N, zs, zs) ** 2 / (ca.sumsqr(N) + 1e-30)
         solver = _solver(ca.vertcat(qs, dqs, zs), f, ca.sumsqr(zs) - 1, hessian="limited-memory")
@@ -182,12 +196,12 @@ def check_p2(model, region, q, dq, box_index, starts: int = 1, Bx: ca.Function |
             w, v = np.linalg.eigh((Nk + Nk.T) / 2)
             z0 = v[:, np.argmax(np.abs(w))]
             xs, ok = _run(solver, np.concatenate([q[k], dq[k], z0]),
-                          np.concatenate([blo, -region.dq_max, -2 * np.ones(6)]),
-                          np.concatenate([bhi, region.dq_max, 2 * np.ones(6)]))
+                          np.concatenate([blo, -region.dq_max, -2 * np.ones(m)]),
+                          np.concatenate([bhi, region.dq_max, 2 * np.ones(m)]))
             if not ok:
                 continue
-            qk = np.clip(xs[:6], blo, bhi)
-            dqk = np.clip(xs[6:12], -region.dq_max, region.dq_max)
+            qk = np.clip(xs[:n], blo, bhi)
+            dqk = np.clip(xs[n:2 * n], -region.dq_max, region.dq_max)
             r, _ = skew_residuals(batch(Md, qk[None], dqk[None]), batch(Bx, qk[None], dqk[None]))
             if r[0] > best_ratio:
                 best_ratio, at, source = float(r[0]), (qk, dqk), "optimiser"
@@ -284,7 +298,7 @@ def check_p4(model, region, q: np.ndarray, box_index: np.ndarray, starts: int = 
     gM, at, source = float(norms[k0]), q[k0], "sampling"
     limit = model.max_jacobian_condition
     if starts > 0 and np.all(cond <= limit):
-        qs = ca.SX.sym("q", 6)
+        qs = ca.SX.sym("q", model.nv)
         solver = _solver(qs, -ca.sumsqr(model.functions["gx"](qs)), ca.SX.zeros(0))
         for k in _top(np.where(finite, norms, -np.inf), starts, largest=True):
             blo, bhi = region.box(int(box_index[k]))

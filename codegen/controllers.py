@@ -44,6 +44,11 @@ from ospnn.symbolic.problem import N_DIAG, NETWORKS, nn_initial_state, nn_layout
 from ospnn.symbolic.trajectory import Circle, SymbolicCircle, circle
 
 CONTROLLER_KINDS = ("id", "pdg", "nn", "zero")
+"""For a redundant arm (more joints than task rows, nv > m) inverse dynamics and PD + gravity add
+Nᵀ τ₀, the posture torque τ₀ = −K₀ (q − q_rest) − D₀ q̇ through the dynamically consistent
+projector Nᵀ = I − Jᵀ J̄ᵀ of the model at π_model (Khatib 1987), and the NN controller, which
+knows no model, adds (I − J⁺ J) τ₀, the kinematic projector; its networks keep task-space
+outputs (m x m, m). For nv = m nothing is added and the Functions are today's."""
 
 
 # ----------------------------------------------------------------------------- the model's dynamics at π
@@ -85,15 +90,81 @@ def trajectory_values(c: Circle) -> dict[str, object]:
 
 
 def _tracking(model: SymbolicModel, q, dq, t, traj: SymbolicCircle):
-    """e, ė, ẍd, ẋ, ẋd and J at (q, dq, t): the quantities every controller starts from."""
+    """e, ė, ẍd, ẋ, ẋd and J at (q, dq, t): the quantities every controller starts from, in the
+    task's m rows (all six for the pose task, the position's three for the position task)."""
     f = model.functions
     p_d, v_d, a_d = circle(t, traj, ca)
     e = f["pose_error"](q, p_d, traj.R_des)
     J = f["J"](q)
-    xdot = J @ dq
     xdot_d = ca.vertcat(v_d, ca.DM.zeros(3))
     xddot_d = ca.vertcat(a_d, ca.DM.zeros(3))
+    m = model.task_dim
+    if m != 6:  # the position task: the linear rows
+        e, J, xdot_d, xddot_d = e[:m], J[:m, :], xdot_d[:m], xddot_d[:m]
+    xdot = J @ dq
     return {"e": e, "e_dot": xdot_d - xdot, "xdot": xdot, "xdot_d": xdot_d, "xddot_d": xddot_d, "J": J}
+
+
+# ----------------------------------------------------------------------------- null-space posture
+
+
+def redundant(model: SymbolicModel) -> bool:
+    """More joints than task rows (nv > task_dim): the controllers add the posture term."""
+    return model.nv > model.task_dim
+
+
+def posture_entries(model: SymbolicModel) -> tuple[Entry, ...]:
+    """K₀, D₀, q_rest of the posture term τ₀ = −K₀ (q − q_rest) − D₀ q̇; none for nv = task_dim
+    (structure: the square robots' layouts are unchanged)."""
+    if not redundant(model):
+        return ()
+    n = model.nv
+    return (vector("posture.k0", n, "N m/rad", "null-space posture stiffness K₀ per joint"),
+            vector("posture.d0", n, "N m s/rad", "null-space posture damping D₀ per joint"),
+            vector("posture.q_rest", n, "rad", "rest posture"))
+
+
+def _posture_torque(q, dq, v):
+    """τ₀ = −K₀ (q − q_rest) − D₀ q̇."""
+    return -v["posture.k0"] * (q - v["posture.q_rest"]) - v["posture.d0"] * dq
+
+
+def kinematic_null_space_projector(J):
+    """I − J⁺ J with J⁺ = Jᵀ (J Jᵀ)⁻¹ (symmetric, so it is also its transpose)."""
+    n = J.shape[1]
+    return ca.SX.eye(n) - J.T @ ca.solve(J @ J.T, J)
+
+
+def _task_gains(gains, m: int) -> tuple[float, ...]:
+    """The task's gains: all six per operational axis for the pose task, the first three
+    (x, y, z) for the position task."""
+    return tuple(gains)[:m]
+
+
+def posture_values(config: Config, n: int) -> dict[str, object]:
+    """The numbers of :func:`posture_entries` for ``n`` joints: a single K₀ or D₀ for every joint,
+    q_rest empty for the trajectory's centre configuration."""
+    p = config.controllers.posture
+    out = {}
+    for key, values in (("k0", p.k0), ("d0", p.d0)):
+        if isinstance(values, float):
+            values = (values,) * n
+        if len(values) != n:
+            raise ConfigError(f"'controllers.posture.{key}' needs one number or {n} (one per joint), "
+                              f"got {list(values)!r}")
+        out[f"posture.{key}"] = np.asarray(values, dtype=float)
+    q_rest = p.q_rest or config.trajectory.centre_configuration
+    if len(q_rest) != n:
+        key = "controllers.posture.q_rest" if p.q_rest else "trajectory.centre_configuration"
+        raise ConfigError(f"'{key}' needs {n} values (one per joint) for the rest posture, got {list(q_rest)!r}")
+    out["posture.q_rest"] = np.asarray(q_rest, dtype=float)
+    return out
+
+
+def _config_dims(config: Config) -> tuple[int, int]:
+    """(n, m) as the configuration gives them: the joints of ``trajectory.centre_configuration``
+    (checked against the model by the scenario) and the task rows of ``model.task``."""
+    return len(config.trajectory.centre_configuration), (6 if config.model.task == "pose" else 3)
 
 
 # ----------------------------------------------------------------------------- controllers
@@ -103,18 +174,20 @@ def controller_layout(model: SymbolicModel, structure: LoopStructure) -> Paramet
     """The parameter layout of ``ctrl`` for ``structure.controller``."""
     traj = trajectory_entries(structure.ramped)
     kind = structure.controller
+    m = model.task_dim
     if kind in ("id", "pdg"):
         unit_p, unit_v = ("1/s^2", "1/s") if kind == "id" else ("N/m, N m/rad", "N s/m, N m s/rad")
-        entries = (vector("kp", 6, unit_p, "stiffness per operational axis"),
-                   vector("kv", 6, unit_v, "damping per operational axis"),
+        entries = (vector("kp", m, unit_p, "stiffness per operational axis"),
+                   vector("kv", m, unit_v, "damping per operational axis"),
                    vector("pi_model", dynamic_parameter_count(model), "kg, kg m, kg m^2",
                           "the model's dynamic parameters"),
-                   *traj)
+                   *traj, *posture_entries(model))
     elif kind == "nn":
-        entries = (vector("kv", 6, "N s/m, N m s/rad"), vector("lam", 6, "1/s", "Λ"),
-                   vector("lam_i", 6, "1/s^2", "Λi"), vector("F", len(NETWORKS), "", "F_M, F_B, F_g, F_f"),
+        entries = (vector("kv", m, "N s/m, N m s/rad"), vector("lam", m, "1/s", "Λ"),
+                   vector("lam_i", m, "1/s^2", "Λi"), vector("F", len(NETWORKS), "", "F_M, F_B, F_g, F_f"),
                    vector("G", len(NETWORKS), "", "G_M, G_B, G_g, G_f"), scalar("kappa", "", "e-modification κ"),
-                   scalar("dt", "s", "control period: the Euler step of ∫e and the weights"), *traj)
+                   scalar("dt", "s", "control period: the Euler step of ∫e and the weights"), *traj,
+                   *posture_entries(model))
     elif kind == "zero":
         entries = ()
     else:
@@ -140,7 +213,10 @@ def _inverse_dynamics(model: SymbolicModel, structure: LoopStructure, layout: Pa
     op = _operational(model, q, dq, v["pi_model"])
     a_cmd = k["xddot_d"] + v["kv"] * k["e_dot"] + v["kp"] * k["e"]
     F = op["Mx"] @ a_cmd + op["Bx"] @ k["xdot"] + op["gx"]
-    return _function(q, dq, t, s, p, k["J"].T @ F, s, ca.SX.zeros(N_DIAG))
+    tau = k["J"].T @ F
+    if redundant(model):  # + Nᵀ τ₀, the dynamically consistent projector of the model
+        tau += model.functions["N_T_p"](q, v["pi_model"]) @ _posture_torque(q, dq, v)
+    return _function(q, dq, t, s, p, tau, s, ca.SX.zeros(N_DIAG))
 
 
 def _pd_gravity(model: SymbolicModel, structure: LoopStructure, layout: ParameterLayout) -> ca.Function:
@@ -149,6 +225,8 @@ def _pd_gravity(model: SymbolicModel, structure: LoopStructure, layout: Paramete
     p, v = layout.symbols()
     k = _tracking(model, q, dq, t, _symbolic_circle(v, structure.ramped))
     tau = k["J"].T @ (v["kp"] * k["e"] + v["kv"] * k["e_dot"]) + model.functions["g_p"](q, v["pi_model"])
+    if redundant(model):  # + Nᵀ τ₀, the dynamically consistent projector of the model
+        tau += model.functions["N_T_p"](q, v["pi_model"]) @ _posture_torque(q, dq, v)
     return _function(q, dq, t, s, p, tau, s, ca.SX.zeros(N_DIAG))
 
 
@@ -162,8 +240,8 @@ def _nn_adaptive(model: SymbolicModel, structure: LoopStructure, layout: Paramet
     It reads only q, q̇ (through the forward kinematics and Jacobian that every operational
     space controller needs to measure x and ẋ), the trajectory and its own weights.
     """
-    n = model.nv
-    nl = nn_layout(n, NNConfig(hidden=structure.hidden))
+    n, m_task = model.nv, model.task_dim
+    nl = nn_layout(n, NNConfig(hidden=structure.hidden), m_task)
     sl = nl.slices()
     q, dq, t, s = _symbols(model, sl["size"])
     p, v = layout.symbols()
@@ -191,9 +269,9 @@ def _nn_adaptive(model: SymbolicModel, structure: LoopStructure, layout: Paramet
         sigma_prime = sigma * (1 - sigma)
         y = W.T @ sigma
         if net == "M":
-            F += ca.reshape(y, n, n) @ xddot_r
+            F += ca.reshape(y, m_task, m_task) @ xddot_r
         elif net == "B":
-            F += ca.reshape(y, n, n) @ xdot_r
+            F += ca.reshape(y, m_task, m_task) @ xdot_r
         else:
             F += y
         Fg, Gg = v["F"][idx], v["G"][idx]
@@ -203,6 +281,8 @@ def _nn_adaptive(model: SymbolicModel, structure: LoopStructure, layout: Paramet
         diag_w.append(ca.norm_fro(W))
         diag_v.append(ca.norm_fro(V))
     tau = k["J"].T @ F
+    if redundant(model):  # + (I − J⁺ J) τ₀: the kinematic projector, since the NN knows no model
+        tau += kinematic_null_space_projector(k["J"]) @ _posture_torque(q, dq, v)
     s_next = s + v["dt"] * ca.vertcat(*ds_parts)
     diag = ca.vertcat(*diag_w, *diag_v, ca.norm_2(r))
     return _function(q, dq, t, s, p, tau, s_next, diag)
@@ -227,14 +307,19 @@ def controller_function(model: SymbolicModel, structure: LoopStructure) -> Param
 def controller_values(controller: str, config: Config, traj: Circle, pi_model) -> dict[str, object]:
     """The numbers of :func:`controller_layout` for ``config`` (``pi_model``: π of the model)."""
     c = config.controllers
+    n, m = _config_dims(config)
+    posture = posture_values(config, n) if n > m else {}
     if controller == "id":
-        return {"kp": c.id.kp, "kv": c.id.kv, "pi_model": pi_model, **trajectory_values(traj)}
+        return {"kp": _task_gains(c.id.kp, m), "kv": _task_gains(c.id.kv, m), "pi_model": pi_model,
+                **trajectory_values(traj), **posture}
     if controller == "pdg":
-        return {"kp": c.pdg.kp, "kv": c.pdg.kv, "pi_model": pi_model, **trajectory_values(traj)}
+        return {"kp": _task_gains(c.pdg.kp, m), "kv": _task_gains(c.pdg.kv, m),
+                "pi_model": pi_model, **trajectory_values(traj), **posture}
     if controller == "nn":
         nn = c.nn
-        return {"kv": nn.kv, "lam": nn.lam, "lam_i": nn.lam_i, "F": nn.F, "G": nn.G, "kappa": nn.kappa,
-                "dt": 1.0 / config.simulation.control_rate, **trajectory_values(traj)}
+        return {"kv": _task_gains(nn.kv, m), "lam": _task_gains(nn.lam, m),
+                "lam_i": _task_gains(nn.lam_i, m), "F": nn.F, "G": nn.G, "kappa": nn.kappa,
+                "dt": 1.0 / config.simulation.control_rate, **trajectory_values(traj), **posture}
     if controller == "zero":
         return {}
     raise ConfigError(f"unknown controller {controller!r} (known: {', '.join(CONTROLLER_KINDS)})")
@@ -243,7 +328,8 @@ def controller_values(controller: str, config: Config, traj: Circle, pi_model) -
 def controller_initial_state(controller: str, n: int, config: Config) -> np.ndarray:
     """s0: the NN's zero integral and seeded weights (:func:`~ospnn.symbolic.problem.nn_initial_state`);
     one unused zero for the controllers without state."""
-    return nn_initial_state(n, config.controllers.nn) if controller == "nn" else np.zeros(1)
+    m = _config_dims(config)[1]
+    return nn_initial_state(n, config.controllers.nn, m) if controller == "nn" else np.zeros(1)
 
 
 # ----------------------------------------------------------------------------- plant and observation

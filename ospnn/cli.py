@@ -89,7 +89,8 @@ def _require_six_joints(config) -> None:
     from ospnn.symbolic.description import load_description
     from ospnn.symbolic.model import require_operational_space
 
-    description = load_description(config.model.robot, config.model.frame, config.friction)
+    description = load_description(config.model.robot, config.model.frame, config.friction,
+                                   locked_joints=config.model.locked_joints, task=config.model.task)
     require_operational_space(description)
 
 

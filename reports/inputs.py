@@ -162,10 +162,12 @@ def crosscheck(model, count: int = 50, seed: int = 0) -> dict:
         J = pin.getFrameJacobian(pm, data, fid, pin.LOCAL_WORLD_ALIGNED)
         record("J", model.J(q), J)
         record("Jdot", model.Jdot(q, dq), pin.getFrameJacobianTimeVariation(pm, data, fid, pin.LOCAL_WORLD_ALIGNED))
-        if np.linalg.cond(J) <= model.max_jacobian_condition:
-            Jinv = np.linalg.inv(J)
-            record("Mx", model.Mx(q), Jinv.T @ M @ Jinv)
-            record("gx", model.gx(q), Jinv.T @ g)
+        Jt = J[: model.description.task_dim]  # the task's rows
+        if np.linalg.cond(Jt) <= model.max_jacobian_condition:
+            # Khatib's forms, which are J⁻ᵀ M J⁻¹ and J⁻ᵀ g for a square J
+            Mx = np.linalg.inv(Jt @ np.linalg.solve(M, Jt.T))
+            record("Mx", model.Mx(q), Mx)
+            record("gx", model.gx(q), Mx @ Jt @ np.linalg.solve(M, g))
     return {
         "states": count,
         "seed": seed,

@@ -244,7 +244,8 @@ def build_loop(model: SymbolicModel, scenario: Scenario, config: Config, control
     """
     structure = LoopStructure.of(config, controller)
     d = model.description
-    robot = content_key("loop-robot", d.urdf_text, d.frame, d.nv)
+    # the reduced model (locked joints) and the task rows are part of what the loop computes
+    robot = content_key("loop-robot", d.urdf_text, d.frame, d.nv, list(d.locked_joints), d.task)
     key = (str(cache_root()), robot, structure)
     memo = _MEMO.get(key)
     functions = memo[2] if memo else loop_functions(model, structure)

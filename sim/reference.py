@@ -1,7 +1,9 @@
 """The pure-Python reference loop: the same closed loop, written again with Pinocchio numerics.
 
 Nothing here uses the CasADi expressions: the plant is ``pin.aba`` with friction (6) in numpy,
-the controllers are numpy transcriptions of the equations, the pose error uses ``pin.log3``.
+the controllers are numpy transcriptions of the equations, the pose error uses ``pin.log3``;
+for a redundant arm (more joints than task rows) the Khatib terms come from numpy (Mx = (J M⁻¹ Jᵀ)⁻¹,
+J̄ = M⁻¹ Jᵀ Mx, Nᵀ = I − Jᵀ J̄ᵀ) and the NN's posture term goes through I − J⁺ J.
 Plant and model are two Pinocchio models, built from the configuration's π_plant (with any
 payload) and π_model (with any model error): the plant integrates the first, inverse dynamics
 and PD + gravity use the second. Tests use it to cross-check the generated C loop; the
@@ -59,11 +61,24 @@ class _Robot:
         pin.computeJointJacobiansTimeVariation(self.model, self.data, q, dq)
         pin.updateFramePlacements(self.model, self.data)
         Jdot = pin.getFrameJacobianTimeVariation(self.model, self.data, self.fid, pin.LOCAL_WORLD_ALIGNED)
-        Jinv = np.linalg.inv(J)
-        Mx = Jinv.T @ M @ Jinv
-        Bx = (Jinv.T @ C - Mx @ Jdot) @ Jinv
-        gx = Jinv.T @ g
-        return Mx, Bx, gx
+        Jdot = Jdot[: J.shape[0]]  # the task's rows
+        if J.shape[0] == J.shape[1]:
+            Jinv = np.linalg.inv(J)
+            Mx = Jinv.T @ M @ Jinv
+            Bx = (Jinv.T @ C - Mx @ Jdot) @ Jinv
+            gx = Jinv.T @ g
+            return Mx, Bx, gx, np.zeros_like(M)
+        # redundant (Khatib 1987): Mx = (J M⁻¹ Jᵀ)⁻¹, J̄ = M⁻¹ Jᵀ Mx, Bx, gx through J̄ᵀ, Nᵀ = I − Jᵀ J̄ᵀ
+        Minv_JT = np.linalg.solve(M, J.T)
+        Mx = np.linalg.inv(J @ Minv_JT)
+        Jbar = Minv_JT @ Mx
+        Bx = (Jbar.T @ C - Mx @ Jdot) @ Jbar
+        gx = Jbar.T @ g
+        return Mx, Bx, gx, np.eye(M.shape[0]) - J.T @ Jbar.T
+
+    def null_space_projector(self, q, J):
+        """The dynamically consistent Nᵀ = I − Jᵀ J̄ᵀ of this model (zero for a square J)."""
+        return self.operational(q, np.zeros(self.model.nv), J)[3]
 
     def gravity(self, q):
         return pin.computeGeneralizedGravity(self.model, self.data, q)
@@ -81,42 +96,59 @@ def _controller(name: str, robot: _Robot, scenario: Scenario, config: Config):
     c = scenario.circle
     cc = config.controllers
     dt = 1.0 / config.simulation.control_rate
+    n = robot.model.nv
+    m = 6 if config.model.task == "pose" else 3
+    redundant = n > m
+    if redundant:
+        po = cc.posture
+        k0 = np.full(n, po.k0) if isinstance(po.k0, float) else np.array(po.k0)
+        d0 = np.full(n, po.d0) if isinstance(po.d0, float) else np.array(po.d0)
+        q_rest = np.array(po.q_rest or config.trajectory.centre_configuration)
+
+    def posture(q, dq):
+        return -k0 * (q - q_rest) - d0 * dq
 
     def tracking(q, dq, t):
         p_d, v_d, a_d = circle(t, c)
         p, R, J = robot.pose_J(q)
-        e = np.concatenate([p_d - p, pin.log3(c.R_des @ R.T)])
+        e = np.concatenate([p_d - p, pin.log3(c.R_des @ R.T)])[:m]
+        J = J[:m]
         xdot = J @ dq
-        xdot_d = np.concatenate([v_d, np.zeros(3)])
-        xddot_d = np.concatenate([a_d, np.zeros(3)])
+        xdot_d = np.concatenate([v_d, np.zeros(3)])[:m]
+        xddot_d = np.concatenate([a_d, np.zeros(3)])[:m]
         return e, xdot_d - xdot, xdot, xdot_d, xddot_d, J
 
     if name == "zero":
         return (lambda q, dq, t, s: (np.zeros(len(q)), s, np.zeros(N_DIAG))), np.zeros(1)
     if name == "id":
-        kp, kv = np.array(cc.id.kp), np.array(cc.id.kv)
+        kp, kv = np.array(cc.id.kp)[:m], np.array(cc.id.kv)[:m]
 
         def ctrl(q, dq, t, s):
             e, e_dot, xdot, _, xddot_d, J = tracking(q, dq, t)
-            Mx, Bx, gx = robot.operational(q, dq, J)
+            Mx, Bx, gx, N_T = robot.operational(q, dq, J)
             F = Mx @ (xddot_d + kv * e_dot + kp * e) + Bx @ xdot + gx
-            return J.T @ F, s, np.zeros(N_DIAG)
+            tau = J.T @ F
+            if redundant:
+                tau = tau + N_T @ posture(q, dq)
+            return tau, s, np.zeros(N_DIAG)
 
         return ctrl, np.zeros(1)
     if name == "pdg":
-        kp, kv = np.array(cc.pdg.kp), np.array(cc.pdg.kv)
+        kp, kv = np.array(cc.pdg.kp)[:m], np.array(cc.pdg.kv)[:m]
 
         def ctrl(q, dq, t, s):
             e, e_dot, _, _, _, J = tracking(q, dq, t)
-            return J.T @ (kp * e + kv * e_dot) + robot.gravity(q), s, np.zeros(N_DIAG)
+            tau = J.T @ (kp * e + kv * e_dot) + robot.gravity(q)
+            if redundant:
+                tau = tau + robot.null_space_projector(q, J) @ posture(q, dq)
+            return tau, s, np.zeros(N_DIAG)
 
         return ctrl, np.zeros(1)
     if name == "nn":
         cfg = cc.nn
-        n = robot.model.nv
-        layout = nn_layout(n, cfg)
+        layout = nn_layout(n, cfg, m)
         sl = layout.slices()
-        lam, lam_i, kv = np.array(cfg.lam), np.array(cfg.lam_i), np.array(cfg.kv)
+        lam, lam_i, kv = np.array(cfg.lam)[:m], np.array(cfg.lam_i)[:m], np.array(cfg.kv)[:m]
 
         def ctrl(q, dq, t, s):
             e, e_dot, _, xdot_d, xddot_d, J = tracking(q, dq, t)
@@ -131,15 +163,15 @@ def _controller(name: str, robot: _Robot, scenario: Scenario, config: Config):
             ds = [e]
             wn, vn = [], []
             for i, net in enumerate(NETWORKS):
-                k, l, m = layout.hidden[i], layout.inputs[i], layout.outputs[i]
-                W = s[sl[f"W_{net}"]].reshape((k, m), order="F")
+                k, l, o = layout.hidden[i], layout.inputs[i], layout.outputs[i]
+                W = s[sl[f"W_{net}"]].reshape((k, o), order="F")
                 V = s[sl[f"V_{net}"]].reshape((l, k), order="F")
                 sig = _sigmoid(V.T @ z[net])
                 y = W.T @ sig
                 if net == "M":
-                    F = F + y.reshape((n, n), order="F") @ xddot_r
+                    F = F + y.reshape((m, m), order="F") @ xddot_r
                 elif net == "B":
-                    F = F + y.reshape((n, n), order="F") @ xdot_r
+                    F = F + y.reshape((m, m), order="F") @ xdot_r
                 else:
                     F = F + y
                 dW = cfg.F[i] * (np.outer(sig, reg[net]) - cfg.kappa * r_norm * W)
@@ -147,9 +179,12 @@ def _controller(name: str, robot: _Robot, scenario: Scenario, config: Config):
                 ds += [dW.ravel(order="F"), dV.ravel(order="F")]
                 wn.append(np.linalg.norm(W))
                 vn.append(np.linalg.norm(V))
-            return J.T @ F, s + dt * np.concatenate(ds), np.array(wn + vn + [np.linalg.norm(r)])
+            tau = J.T @ F
+            if redundant:  # the kinematic projector I − J⁺ J: the NN knows no model
+                tau = tau + (np.eye(n) - np.linalg.pinv(J) @ J) @ posture(q, dq)
+            return tau, s + dt * np.concatenate(ds), np.array(wn + vn + [np.linalg.norm(r)])
 
-        return ctrl, nn_initial_state(n, cfg)
+        return ctrl, nn_initial_state(n, cfg, m)
     raise ValueError(f"unknown controller {name!r}")
 
 

@@ -33,18 +33,38 @@ class Scenario:
     """Largest cond(J) along the circle."""
 
 
-def inverse_kinematics(model: SymbolicModel, p_des, R_des, q_seed, *, tol=1e-12, max_iter=100):
-    """Joint configuration (rad) putting the end-effector at (p_des, R_des), or ``None``."""
+NULL_SPACE_GAIN = 0.5
+"""Fraction of the remaining null-space distance to ``q_rest`` taken per IK iteration (n > m)."""
+
+
+def inverse_kinematics(model: SymbolicModel, p_des, R_des, q_seed, *, q_rest=None, tol=1e-12, max_iter=100):
+    """Joint configuration (rad) putting the end-effector at (p_des, R_des), or ``None``.
+
+    Damped least squares on the task's rows (``model.task``: the 6-D pose error, or its
+    position rows alone, so a position task ignores the orientation). For a redundant arm
+    (nv > task rows) each step also moves a fraction :data:`NULL_SPACE_GAIN` of the way towards
+    ``q_rest`` (default: ``q_seed``) inside the null space of J, (I − J⁺ J)(q_rest − q), and the
+    iteration runs until that motion has vanished too: the solution is the configuration on the
+    self-motion manifold that the pull settles at, a continuous function of the target, so the
+    circle's IK is continuous. For nv = task rows the step is the square one, unchanged.
+    """
     q = np.array(q_seed, dtype=float)
+    m = model.task_dim
+    redundant = model.nv > m
+    q_rest = q.copy() if q_rest is None else np.asarray(q_rest, dtype=float)
     damping = 1e-6
     for _ in range(max_iter):
-        e = model.pose_error(q, p_des, R_des)
-        if np.linalg.norm(e) < tol:
+        e = model.pose_error(q, p_des, R_des)[:m]
+        J = model.J(q)[:m]
+        null = 0.0
+        if redundant:
+            J_pinv = np.linalg.pinv(J)
+            null = (np.eye(model.nv) - J_pinv @ J) @ (NULL_SPACE_GAIN * (q_rest - q))
+        if np.linalg.norm(e) < tol and np.linalg.norm(null) < tol:
             return q
-        J = model.J(q)
         # e_o = log(R_d Rᵀ) decreases at −ω, so the Newton step is J⁻¹ e
-        q = q + J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), e)
-    return q if np.linalg.norm(model.pose_error(q, p_des, R_des)) < 1e-9 else None
+        q = q + J.T @ np.linalg.solve(J @ J.T + damping * np.eye(m), e) + null
+    return q if np.linalg.norm(model.pose_error(q, p_des, R_des)[:m]) < 1e-9 else None
 
 
 def make_circle(model: SymbolicModel, config: Config) -> Circle:
@@ -53,6 +73,20 @@ def make_circle(model: SymbolicModel, config: Config) -> Circle:
     if q_c.shape != (model.nv,):
         raise ScenarioError(
             f"trajectory.centre_configuration needs {model.nv} values, got {cfg.centre_configuration!r}"
+        )
+    d = model.description
+    outside = (q_c < d.lower) | (q_c > d.upper)
+    if np.any(outside):
+        j = int(np.argmax(outside))
+        raise ScenarioError(
+            f"trajectory.centre_configuration[{j}] = {q_c[j]:.4f} ({d.joint_names[j]}) is outside "
+            f"the joint's limits [{d.lower[j]:.4f}, {d.upper[j]:.4f}]"
+        )
+    cond = model.jacobian_condition(q_c)
+    if not cond <= model.max_jacobian_condition:
+        raise ScenarioError(
+            f"trajectory.centre_configuration = {np.array2string(q_c, precision=4)} rad is near-singular: "
+            f"cond(J) = {cond:.3g} > model.max_jacobian_condition = {model.max_jacobian_condition:.3g}"
         )
     pose = model.fk(q_c)
     a, b = PLANE_AXES[cfg.plane]
@@ -69,13 +103,13 @@ def make_scenario(model: SymbolicModel, config: Config) -> Scenario:
     model.require_operational_space()
     c = make_circle(model, config)
     d = model.description
-    q_seed = np.asarray(config.trajectory.centre_configuration, dtype=float)
+    q_seed = q_centre = np.asarray(config.trajectory.centre_configuration, dtype=float)
     samples = config.trajectory.samples_checked
     path, worst = [], 0.0
     for k in range(samples + 1):
         angle = 2 * np.pi * k / samples
         p = c.centre + c.radius * (np.cos(angle) * c.a + np.sin(angle) * c.b)
-        q = inverse_kinematics(model, p, c.R_des, q_seed)
+        q = inverse_kinematics(model, p, c.R_des, q_seed, q_rest=q_centre)
         where = f"circle point {k} of {samples} at ({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}) m"
         if q is None:
             raise ScenarioError(f"{where} is unreachable with the desired orientation")

@@ -11,6 +11,7 @@ import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Mapping
 
 import numpy as np
 import pinocchio as pin
@@ -19,7 +20,15 @@ from ospnn.core.config import FrictionConfig
 from ospnn.core.errors import OspnnError
 
 ROBOTS_DIR = Path(__file__).parent / "robots"
-SHIPPED_ROBOTS = {"puma560": ROBOTS_DIR / "puma560.urdf"}
+SHIPPED_ROBOTS = {
+    "puma560": ROBOTS_DIR / "puma560.urdf",
+    "ur5": ROBOTS_DIR / "ur5.urdf",  # example-robot-data 6.0.0, kinematics and inertia only
+    "panda": ROBOTS_DIR / "panda.urdf",  # the same (SOURCES.md); 7 arm + 2 finger joints
+}
+TASK_DIMENSIONS = {"pose": 6, "position": 3}
+"""Rows of the operational space per ``model.task``: the 6-D pose, or the 3-D frame position."""
+_BASE_JOINT_TYPES = ("floating", "planar")
+"""URDF joint types of a free-floating or mobile base: refused (fixed-base arms only)."""
 OSPNN_NAMESPACE = "https://ospnn.invalid/urdf-extensions"
 OSPNN_DRIVE_TAG = "ospnn:drive"  # <drive> in OSPNN_NAMESPACE, declared as xmlns:ospnn
 
@@ -77,6 +86,17 @@ class RobotDescription:
     gear_ratio: np.ndarray
     """Gear ratios G (motor turns per joint turn, signed); 1 where the URDF has no drive data."""
     friction: FrictionParameters
+    locked_joints: tuple[tuple[str, float], ...] = ()
+    """Joints of the URDF held fixed (name, position), sorted by name; the model has them removed
+    (Pinocchio's reduced model), so ``joint_names``, nq and nv are those of the free joints."""
+    task: str = "pose"
+    """``pose`` (6-D) or ``position`` (3-D): see :attr:`task_dim`."""
+
+    @property
+    def task_dim(self) -> int:
+        """Rows of the operational space: 6 for the pose task, 3 for the position task (the first
+        three rows of J, the frame origin's linear velocity)."""
+        return TASK_DIMENSIONS[self.task]
 
     @property
     def nq(self) -> int:
@@ -97,21 +117,35 @@ def resolve_urdf(robot: str | Path) -> Path:
         return SHIPPED_ROBOTS[robot]
     path = Path(robot)
     if not path.is_file():
+        looks_like_name = isinstance(robot, str) and "/" not in robot and not robot.endswith(".urdf")
+        what = "no shipped robot named" if looks_like_name else "no URDF file at"
         raise ModelError(
-            f"no URDF file at '{robot}' (shipped robots: {', '.join(sorted(SHIPPED_ROBOTS))})"
+            f"model.robot: {what} '{robot}' (shipped robots: {', '.join(sorted(SHIPPED_ROBOTS))}; "
+            "or give the path of a URDF file)"
         )
     return path
 
 
 def load_description(
-    robot: str | Path = "puma560", frame: str = "ee", friction: FrictionConfig | None = None
+    robot: str | Path = "puma560",
+    frame: str = "ee",
+    friction: FrictionConfig | None = None,
+    locked_joints: Mapping[str, float] | None = None,
+    task: str = "pose",
 ) -> RobotDescription:
     """Parse a URDF (shipped name or path) into a :class:`RobotDescription`.
 
+    ``locked_joints`` (name -> position, rad or m) are removed with Pinocchio's
+    ``buildReducedModel`` (the native component does the same); ``task`` is ``pose`` or
+    ``position``.
+
     Raises :class:`ModelError` for a missing or malformed file, a model Pinocchio rejects, a
-    frame that does not exist, joints other than 1-DoF (nq != nv) or malformed drive data.
+    free-floating or mobile base, continuous or other multi-coordinate joints (nq != nv), a
+    frame that does not exist, an unknown locked joint or a locked value outside its limits, a
+    task with more rows than the robot has free joints, or malformed drive data.
     """
     friction = friction or FrictionConfig()
+    locks = _locks(locked_joints)
     path = resolve_urdf(robot)
     try:
         text = path.read_text()
@@ -123,20 +157,48 @@ def load_description(
         raise ModelError(f"{path}: malformed URDF XML: {exc}") from exc
     if root.tag != "robot":
         raise ModelError(f"{path}: the root element is <{root.tag}>, a URDF needs <robot>")
+    if task not in TASK_DIMENSIONS:
+        raise ModelError(f"model.task must be one of {', '.join(TASK_DIMENSIONS)}, got {task!r}")
+    base = [(j.get("name"), j.get("type")) for j in root.iter("joint") if j.get("type") in _BASE_JOINT_TYPES]
+    if base:
+        raise ModelError(
+            f"{path}: joint {base[0][0]!r} is of type {base[0][1]!r}, a free-floating or mobile base; "
+            "ospnn controls fixed-base arms only"
+        )
     try:
         model = pin.buildModelFromXML(text)
     except (RuntimeError, ValueError) as exc:
         raise ModelError(f"{path}: Pinocchio cannot build a model: {exc}") from exc
     if model.nq != model.nv or model.nv == 0:
+        multi = [
+            f"{model.names[j]} ({model.joints[j].shortname()}, nq = {model.nqs[j]}, nv = {model.nvs[j]})"
+            for j in range(1, model.njoints) if model.nqs[j] != model.nvs[j]
+        ]
+        continuous = [j.get("name") for j in root.iter("joint") if j.get("type") == "continuous"]
+        hint = (f"; continuous (unbounded revolute) joints {', '.join(continuous)} are stored as "
+                "(cos, sin) by Pinocchio: give them <limit lower upper> and type 'revolute'"
+                if continuous else "")
         raise ModelError(
             f"{path}: ospnn needs 1-DoF revolute/prismatic joints (nq == nv > 0); "
             f"this URDF gives nq = {model.nq}, nv = {model.nv}"
+            + (f" (joints {', '.join(multi)})" if multi else "") + hint
         )
+    all_joint_names = tuple(model.names[1:])
+    if locks:
+        model = _reduced_model(model, locks, path)
     if not model.existFrame(frame):
         names = sorted({f.name for f in model.frames})
         raise ModelError(f"{path}: no frame named '{frame}' (frames: {', '.join(names)})")
     joint_names = tuple(model.names[1:])
-    drives = _read_drives(root, path, joint_names)
+    if model.nv < TASK_DIMENSIONS[task]:
+        raise ModelError(
+            f"{path}: model.task = {task!r} has {TASK_DIMENSIONS[task]} rows, but the robot has only "
+            f"{model.nv} free joints (nv = {model.nv}"
+            + (f" after locking {len(locks)}" if locks else "") + ")"
+            + ("; use model.task = 'position' (3 rows)" if task == "pose" and model.nv >= 3 else "")
+        )
+    drives = _read_drives(root, path, all_joint_names)
+    drives = {j: d for j, d in drives.items() if j in joint_names}
     gear = np.array([drives[j]["gear_ratio"] if j in drives else 1.0 for j in joint_names])
     armature = np.array(
         [drives[j]["gear_ratio"] ** 2 * drives[j]["motor_inertia"] if j in drives else 0.0
@@ -156,7 +218,46 @@ def load_description(
         armature=armature,
         gear_ratio=gear,
         friction=friction_params,
+        locked_joints=locks,
+        task=task,
     )
+
+
+def _locks(locked_joints: Mapping[str, float] | None) -> tuple[tuple[str, float], ...]:
+    locks = []
+    for name, value in sorted((locked_joints or {}).items()):
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise ModelError(f"model.locked_joints.{name} must be a number, got {value!r}") from None
+        if not math.isfinite(value):
+            raise ModelError(f"model.locked_joints.{name} must be finite, got {value!r}")
+        locks.append((str(name), value))
+    return tuple(locks)
+
+
+def _reduced_model(model: pin.Model, locks, path: Path) -> pin.Model:
+    """Pinocchio's reduced model with the ``locks`` (checked: known 1-DoF joints, inside limits)."""
+    reference = pin.neutral(model)
+    ids = []
+    for name, value in locks:
+        if not model.existJointName(name):
+            raise ModelError(
+                f"model.locked_joints.{name}: {path} has no joint named {name!r} "
+                f"(joints: {', '.join(model.names[1:])})"
+            )
+        j = model.getJointId(name)
+        k = model.idx_qs[j]
+        lo, hi = model.lowerPositionLimit[k], model.upperPositionLimit[k]
+        if not lo <= value <= hi:
+            raise ModelError(
+                f"model.locked_joints.{name} = {value!r} is outside the joint's limits [{lo:g}, {hi:g}]"
+            )
+        reference[k] = value
+        ids.append(j)
+    if len(ids) == model.njoints - 1:
+        raise ModelError(f"model.locked_joints locks every joint of {path}: nothing is left to control")
+    return pin.buildReducedModel(model, ids, reference)
 
 
 _DRIVE_FIELDS = (

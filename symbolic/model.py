@@ -32,11 +32,18 @@ pi has 10 numbers per body (Pinocchio's ``Inertia.toDynamicParameters()`` order,
 joint frame) then the nv armatures: layout in :mod:`ospnn.symbolic.parameters`."""
 DERIVED_BY_NATIVE = ("M", "C", "g", "rnea", "aba", "fk", "J", "Jdot", *PARAMETRIC_BY_NATIVE)
 DERIVATION_VERSION = 2  # bump when the meaning of a cached entry changes
-OPERATIONAL_FUNCTIONS = ("Mx", "Bx", "gx", "fx", "Mx_dot")
-"""The operational-space Functions, eqs. (2)-(5): they need a square J, i.e. exactly nv = 6."""
+OPERATIONAL_FUNCTIONS = ("Mx", "Bx", "gx", "fx", "Mx_dot", "Jbar", "N_T")
+"""The operational-space Functions, eqs. (2)-(5), with the dynamically consistent inverse J̄ and
+the null-space projector Nᵀ (:mod:`ospnn.symbolic.operational`), of the task's rows of J
+(``model.task``: 6 for the pose, 3 for the position): they exist when the robot has at least as
+many joints as task rows (nv >= task_dim); for nv = task_dim, J̄ = J⁻¹ and Nᵀ = 0."""
 PARAMETRIC_OPERATIONAL_FUNCTIONS = ("Mx_p", "Bx_p", "gx_p")
 """Mx, Bx, gx of the dynamic parameters pi (last input), for the model-based controllers that
-use the model's parameters; like :data:`OPERATIONAL_FUNCTIONS`, only for nv = 6."""
+use the model's parameters; like :data:`OPERATIONAL_FUNCTIONS`, only for nv >= task_dim."""
+PARAMETRIC_NULL_SPACE_FUNCTIONS = ("N_T_p",)
+"""Nᵀ = I − Jᵀ J̄ᵀ of the dynamic parameters pi: the projector of the posture term of inverse
+dynamics and PD + gravity on redundant arms (:mod:`ospnn.codegen.controllers`); like
+:data:`OPERATIONAL_FUNCTIONS`, only for nv >= task_dim (zero for nv = task_dim)."""
 
 
 class ModelInputError(OspnnError, ValueError):
@@ -44,17 +51,22 @@ class ModelInputError(OspnnError, ValueError):
 
 
 class OperationalSpaceError(ModelError, KeyError):
-    """The robot has no operational-space terms: they exist only for nv = 6 (square J).
+    """The robot has no operational-space terms, and the controllers cannot run it: they need at
+    least as many joints as task rows (nv >= task_dim, J of full row rank;
+    :func:`require_operational_space`).
 
     Also a ``KeyError``, so ``model.functions.get("Mx")`` and ``"Mx" in model.functions`` keep
     the mapping protocol (None, False) for such a robot.
     """
 
-    def __init__(self, description: RobotDescription, needs: str):
-        self.robot, self.nv = description.name, description.nv
+    def __init__(self, description: RobotDescription, needs: str, required: str | None = None):
+        m = description.task_dim
+        required = required or (f"at least {m} (nv >= {m}), since Mx, Bx, gx, fx invert J M⁻¹ Jᵀ "
+                                 f"of the {m} x nv task Jacobian")
+        self.robot, self.nv, self.required = description.name, description.nv, required
         super().__init__(
             f"robot {description.name!r} ({description.urdf_path}) has {description.nv} joints; "
-            f"{needs} exactly 6 (nv = 6), since Mx, Bx, gx, fx invert the 6 x nv Jacobian"
+            f"{needs} {self.required}"
         )
 
     def __str__(self) -> str:  # KeyError would quote the message
@@ -81,9 +93,9 @@ class SymbolicModel:
     Joint quantities have shape (nv,) (rad, rad/s, N m); operational quantities shape (6,):
     the end-effector origin's position/velocity (m, m/s) then orientation/angular velocity
     (rad, rad/s) in base axes; operational forces F are (N, N, N, N m, N m, N m).
-    The operational-space terms (:data:`OPERATIONAL_FUNCTIONS`) exist only for nv = 6; for
-    any other robot their accessors and ``functions`` lookups raise
-    :class:`OperationalSpaceError`.
+    The operational-space terms (:data:`OPERATIONAL_FUNCTIONS`) exist for nv >= 6 (for nv > 6
+    the redundant forms of Khatib 1987, :mod:`ospnn.symbolic.operational`); for fewer joints
+    their accessors and ``functions`` lookups raise :class:`OperationalSpaceError`.
 
     ``functions`` also holds the parametric forms (:data:`PARAMETRIC_BY_NATIVE`,
     :data:`PARAMETRIC_OPERATIONAL_FUNCTIONS`): the same Functions with the dynamic parameters
@@ -139,29 +151,38 @@ class SymbolicModel:
         return self._call("Jdot", self._q(q), self._v("dq", dq))
 
     def jacobian_condition(self, q) -> float:
-        """cond(J(q)) in the 2-norm; inf where J is exactly singular."""
-        return float(np.linalg.cond(self.J(q)))
+        """cond of the task's J (:meth:`task_jacobian`; all of J for the pose task) in the 2-norm
+        (largest over smallest singular value, also for a wide J); inf where it is singular."""
+        return float(np.linalg.cond(self.task_jacobian(q)))
 
     # -- operational space ---------------------------------------------------------------
     def Mx(self, q) -> np.ndarray:
-        """Operational inertia Mx = J⁻ᵀ M J⁻¹, eq. (2), shape (6, 6)."""
+        """Operational inertia Mx = J⁻ᵀ M J⁻¹, eq. (2), shape (m, m), m = task_dim; J⁻¹ is J̄ for nv > m."""
         return self._call("Mx", self._q_regular(q))
 
     def Bx(self, q, dq) -> np.ndarray:
-        """Operational Coriolis matrix Bx = [J⁻ᵀ C − Mx J̇] J⁻¹, eq. (3), shape (6, 6)."""
+        """Operational Coriolis matrix Bx = [J⁻ᵀ C − Mx J̇] J⁻¹, eq. (3), shape (m, m)."""
         return self._call("Bx", self._q_regular(q), self._v("dq", dq))
 
     def gx(self, q) -> np.ndarray:
-        """Operational gravity gx = J⁻ᵀ g, eq. (4), shape (6,)."""
+        """Operational gravity gx = J⁻ᵀ g, eq. (4), shape (m,)."""
         return self._call("gx", self._q_regular(q))
 
     def fx(self, q, dq) -> np.ndarray:
-        """Operational friction fx = J⁻ᵀ tau_f(dq), eq. (5), shape (6,)."""
+        """Operational friction fx = J⁻ᵀ tau_f(dq), eq. (5), shape (m,)."""
         return self._call("fx", self._q_regular(q), self._v("dq", dq))
 
     def Mx_dot(self, q, dq) -> np.ndarray:
-        """Ṁx along dq, shape (6, 6)."""
+        """Ṁx along dq, shape (m, m)."""
         return self._call("Mx_dot", self._q_regular(q), self._v("dq", dq))
+
+    def Jbar(self, q) -> np.ndarray:
+        """Dynamically consistent inverse J̄ = M⁻¹ Jᵀ Mx, shape (nv, m) (J⁻¹ for nv = m)."""
+        return self._call("Jbar", self._q_regular(q))
+
+    def N_T(self, q) -> np.ndarray:
+        """Null-space projector Nᵀ = I − Jᵀ J̄ᵀ, shape (nv, nv) (zero for nv = m)."""
+        return self._call("N_T", self._q_regular(q))
 
     def pose_error(self, q, p_des, R_des) -> np.ndarray:
         """e = [p_d − p; log(R_d Rᵀ)] (m, rad), shape (6,)."""
@@ -175,8 +196,25 @@ class SymbolicModel:
     def nv(self) -> int:
         return self.description.nv
 
+    @property
+    def task(self) -> str:
+        """``model.task``: ``pose`` (6-D) or ``position`` (3-D)."""
+        return self.description.task
+
+    @property
+    def task_dim(self) -> int:
+        """Rows of the operational space: 6 (pose task) or 3 (position task)."""
+        return self.description.task_dim
+
+    def task_jacobian(self, q) -> np.ndarray:
+        """The task's rows of J, shape (task_dim, nv): all six for ``pose``, the linear rows
+        (frame origin velocity, m/s) for ``position``."""
+        return self.J(q)[: self.task_dim]
+
     def require_operational_space(self, needs: str = "the operational-space controllers need") -> None:
-        """Raise :class:`OperationalSpaceError` unless the robot has exactly 6 joints (nv = 6).
+        """Raise :class:`OperationalSpaceError` unless the controllers can run the robot: at least
+        as many joints as task rows (nv >= task_dim; for nv > task_dim with the null-space
+        posture term, :mod:`ospnn.codegen.controllers`).
 
         ``needs`` says what needs the terms, for the message ("the scenario needs").
         """
@@ -235,6 +273,8 @@ def load_model(
         robot if robot is not None else model_cfg.robot,
         frame if frame is not None else model_cfg.frame,
         config.friction,
+        locked_joints=model_cfg.locked_joints,
+        task=model_cfg.task,
     )
     t0 = time.perf_counter()
     base, cache_status, entry = _joint_space_functions(description)
@@ -259,13 +299,21 @@ def load_model(
 
 def require_operational_space(description: RobotDescription,
                               needs: str = "the operational-space controllers need") -> None:
-    """Raise :class:`OperationalSpaceError` unless ``description`` has exactly 6 joints.
+    """Raise :class:`OperationalSpaceError` unless ``description`` has at least as many joints as
+    task rows (nv >= task_dim: 6 for the pose task, 3 for the position task); redundant arms
+    (nv > task_dim) are controlled with a null-space posture term.
 
     Needs only the description (a URDF parse, milliseconds), so a command can refuse a robot
     before deriving or simulating anything.
     """
-    if description.nv != 6:
-        raise OperationalSpaceError(description, needs)
+    m = description.task_dim
+    if description.nv < m:
+        raise OperationalSpaceError(
+            description, needs,
+            f"at least {m} for the {description.task} task (model.task = {description.task!r}: "
+            f"{m} task rows, nv = {description.nv} < {m})"
+            + ("; model.task = 'position' needs 3" if description.task == "pose" and description.nv >= 3 else ""),
+        )
 
 
 class _Functions(Mapping):
@@ -280,7 +328,7 @@ class _Functions(Mapping):
         try:
             return self._functions[name]
         except KeyError:
-            if name in OPERATIONAL_FUNCTIONS or name in PARAMETRIC_OPERATIONAL_FUNCTIONS:
+            if name in OPERATIONAL_FUNCTIONS or name in PARAMETRIC_OPERATIONAL_FUNCTIONS + PARAMETRIC_NULL_SPACE_FUNCTIONS:
                 raise OperationalSpaceError(
                     self._description, f"the operational-space term {name} needs"
                 ) from None
@@ -305,6 +353,7 @@ def _joint_space_functions(description: RobotDescription):
     key = content_key(
         "derived", DERIVATION_VERSION, description.urdf_text, description.frame,
         description.armature.tolist(), native.build_key(tc),
+        *((("locked", list(description.locked_joints)),) if description.locked_joints else ()),
     )
     entry = cache_root() / "derived" / key
     status = "hit"
@@ -318,7 +367,9 @@ def _joint_space_functions(description: RobotDescription):
                     with building_entry(entry) as tmp:
                         urdf_copy = tmp / "robot.urdf"
                         urdf_copy.write_text(description.urdf_text)
-                        native.run_derive(urdf_copy, description.frame, description.armature.tolist(), tmp)
+                        locks = {"locked_joints": description.locked_joints} if description.locked_joints else {}
+                        native.run_derive(urdf_copy, description.frame, description.armature.tolist(), tmp,
+                                          **locks)
                         missing = [n for n in DERIVED_BY_NATIVE if not (tmp / f"{n}.casadi").is_file()]
                         if missing:
                             raise native.NativeBuildError(f"ospnn-derive wrote no {', '.join(missing)}")
@@ -339,6 +390,8 @@ def _derived_functions(description: RobotDescription, base: dict) -> dict[str, c
     tau_f = friction_expression(dq, description.friction)
     M, C, g = base["M"](q), base["C"](q, dq), base["g"](q)
     J, Jdot = base["J"](q), base["Jdot"](q, dq)
+    m = description.task_dim  # the task's rows of J: all six (pose) or the linear three (position)
+    J_task, Jdot_task = J[:m, :], Jdot[:m, :]
     out = {
         "tau_f": ca.Function("tau_f", [dq], [tau_f], ["dq"], ["tau_f"]),
         "forward_dynamics": ca.Function(
@@ -352,19 +405,22 @@ def _derived_functions(description: RobotDescription, base: dict) -> dict[str, c
         "pose_error", [q, p_des, R_des], [pose_error(base["fk"](q), p_des, R_des)],
         ["q", "p_des", "R_des"], ["e"],
     )
-    if nv == 6:
-        terms = operational_terms(q, dq, M, C, g, J, Jdot, tau_f)
+    if nv >= m:
+        terms = operational_terms(q, dq, M, C, g, J_task, Jdot_task, tau_f)
         out["Mx"] = ca.Function("Mx", [q], [terms["Mx"]], ["q"], ["Mx"])
         out["Bx"] = ca.Function("Bx", [q, dq], [terms["Bx"]], ["q", "dq"], ["Bx"])
         out["gx"] = ca.Function("gx", [q], [terms["gx"]], ["q"], ["gx"])
         out["fx"] = ca.Function("fx", [q, dq], [terms["fx"]], ["q", "dq"], ["fx"])
         out["Mx_dot"] = ca.Function("Mx_dot", [q, dq], [terms["Mx_dot"]], ["q", "dq"], ["Mx_dot"])
+        out["Jbar"] = ca.Function("Jbar", [q], [terms["Jbar"]], ["q"], ["Jbar"])
+        out["N_T"] = ca.Function("N_T", [q], [terms["N_T"]], ["q"], ["N_T"])
         # The same terms (same operational_terms) of the parametric M_p, C_p, g_p.
         pi = ca.SX.sym("pi", base["g_p"].size1_in(1))
         terms_p = operational_terms(
-            q, dq, base["M_p"](q, pi), base["C_p"](q, dq, pi), base["g_p"](q, pi), J, Jdot, tau_f
+            q, dq, base["M_p"](q, pi), base["C_p"](q, dq, pi), base["g_p"](q, pi), J_task, Jdot_task, tau_f
         )
         out["Mx_p"] = ca.Function("Mx_p", [q, pi], [terms_p["Mx"]], ["q", "pi"], ["Mx"])
         out["Bx_p"] = ca.Function("Bx_p", [q, dq, pi], [terms_p["Bx"]], ["q", "dq", "pi"], ["Bx"])
         out["gx_p"] = ca.Function("gx_p", [q, pi], [terms_p["gx"]], ["q", "pi"], ["gx"])
+        out["N_T_p"] = ca.Function("N_T_p", [q, pi], [terms_p["N_T"]], ["q", "pi"], ["N_T"])
     return out

@@ -229,13 +229,17 @@ def _binary_versions(binary: Path) -> dict:
     return dict(line.split(" ", 1) for line in out.strip().splitlines())
 
 
-def run_derive(urdf: Path, frame: str, armature: list[float], out_dir: Path) -> None:
+def run_derive(urdf: Path, frame: str, armature: list[float], out_dir: Path,
+               locked_joints: tuple[tuple[str, float], ...] = ()) -> None:
     """Run the native component: write its serialized Functions as ``<name>.casadi`` files.
 
     M, C, g, rnea, aba with the URDF's inertias and ``armature`` (kg m^2, shape (nv,)) as
     constants; M_p, C_p, g_p, rnea_p, aba_p, the same algorithms with those as the last input
     ``pi`` (10 dynamic parameters per body in Pinocchio's ``toDynamicParameters`` order, then
-    nv armatures); fk, J, Jdot of ``frame``.
+    nv armatures); fk, J, Jdot of ``frame``. ``locked_joints`` ((name, position) pairs) are
+    removed first with ``pinocchio::buildReducedModel`` (``--lock``), as
+    :func:`ospnn.symbolic.description.load_description` does with ``pin.buildReducedModel``, so
+    ``armature`` has one value per free joint.
     """
     binary = ensure_built()
     cmd = [
@@ -243,6 +247,8 @@ def run_derive(urdf: Path, frame: str, armature: list[float], out_dir: Path) -> 
         "--urdf", str(urdf),
         "--frame", frame,
         "--armature", ",".join(repr(float(a)) for a in armature),
+        *(("--lock", ",".join(f"{name}={float(value)!r}" for name, value in locked_joints))
+          if locked_joints else ()),
         "--out", str(out_dir),
     ]
     done = subprocess.run(cmd, capture_output=True, text=True)

@@ -1,6 +1,6 @@
 """Operational-space dynamics, eqs. (1)-(5), and the pose error, as CasADi expressions.
 
-x is the end-effector position and orientation (n = 6); its rate is the frame's twist
+x is the end-effector position and orientation (m = 6 task rows); its rate is the frame's twist
 ẋ = J q̇ with J the geometric Jacobian in LOCAL_WORLD_ALIGNED form (rows vx, vy, vz of the frame
 origin, then ωx, ωy, ωz, all in base axes). With J⁻¹ formed by a symbolic QR solve (casadi.solve):
 
@@ -9,6 +9,25 @@ origin, then ωx, ωy, ωz, all in base axes). With J⁻¹ formed by a symbolic 
     gx = J⁻ᵀ g                        (4)
     fx = J⁻ᵀ τf(q̇)                    (5)
     Ṁx = ∂Mx/∂q · q̇                  (automatic differentiation along q̇)
+
+Redundant arms (n joints > m task rows, J of shape m x n), Khatib (1987): with the joint-space
+inertia M (n x n) and symbolic solves instead of explicit inverses,
+
+    Mx  = (J M⁻¹ Jᵀ)⁻¹                (2')  operational inertia, m x m
+    J̄   = M⁻¹ Jᵀ Mx                   dynamically consistent generalised inverse, n x m
+    Bx  = (J̄ᵀ C − Mx J̇) J̄             (3')  so that μ = Bx ẋ = J̄ᵀ C q̇ − Mx J̇ q̇ for q̇ = J̄ ẋ
+    gx  = J̄ᵀ g,   fx = J̄ᵀ τf           (4'), (5')
+    Nᵀ  = I − Jᵀ J̄ᵀ                   null-space projector, n x n: J M⁻¹ Nᵀ τ₀ = 0 for any τ₀
+
+For n = m, J̄ = J⁻¹ and Nᵀ = 0, so (2')-(5') are (2)-(5); :func:`operational_terms` then keeps
+the square formulas' expressions unchanged (bit for bit), and
+:func:`redundant_operational_terms` gives the redundant forms for any n ≥ m (the tests compare
+the two on the PUMA). Bx in (3') is the matrix form of μ along the task-consistent velocities;
+for n > m the joint velocity also has a null-space part, which (3') does not see. Ṁx − 2Bx stays
+skew-symmetric: Mx = J̄ᵀ M J̄, Ṁ = C + Cᵀ, J̄ᵀ M = Mx J and J J̄ = I give J̄ᵀ M (d/dt J̄) = −Mx J̇ J̄,
+so Ṁx = Bx + Bxᵀ (measured in tests/test_redundant.py). For the 3-D position task J and J̇ are
+the first three (linear) rows, m = 3. J̄ᵀ is formed as one solve (J M⁻¹ Jᵀ) J̄ᵀ = J M⁻¹, so
+that J M⁻¹ Nᵀ = 0 holds to that solve's rounding (not to that of Mx's inverse times J M⁻¹).
 
 Orientation error for a desired orientation R_d: e_o = log(R_d Rᵀ)^∨, the rotation vector
 taking the current orientation to the desired one, in base axes. For constant R_d its rate is
@@ -26,8 +45,36 @@ def jacobian_inverse(J: ca.SX) -> ca.SX:
     return ca.solve(J, ca.SX.eye(J.shape[0]))
 
 
+def redundant_operational_terms(q, dq, M, C, g, J, Jdot, tau_f) -> dict[str, ca.SX]:
+    """Mx, Bx, gx, fx, Ṁx, J̄ and Nᵀ of Khatib (1987), eqs. (2')-(5'), for any J of m x n, n ≥ m."""
+    m, n = J.shape
+    Minv_JT = ca.solve(M, J.T)  # M⁻¹ Jᵀ, n x m
+    Lambda_inv = J @ Minv_JT  # J M⁻¹ Jᵀ, m x m
+    Mx = ca.solve(Lambda_inv, ca.SX.eye(m))
+    Mx = (Mx + Mx.T) / 2  # symmetric by construction; remove rounding asymmetry
+    # J̄ᵀ = Mx J M⁻¹ as one solve, so that J M⁻¹ Nᵀ = 0 holds to the solve's rounding
+    JbarT = ca.solve(Lambda_inv, Minv_JT.T)
+    Jbar = JbarT.T
+    Bx = (JbarT @ C - Mx @ Jdot) @ Jbar
+    gx = JbarT @ g
+    fx = JbarT @ tau_f
+    N_T = ca.SX.eye(n) - J.T @ JbarT
+    Mx_dot = ca.reshape(ca.jtimes(ca.vec(Mx), q, dq), Mx.shape)
+    return {"Mx": Mx, "Bx": Bx, "gx": gx, "fx": fx, "Mx_dot": Mx_dot, "Jbar": Jbar, "N_T": N_T}
+
+
 def operational_terms(q, dq, M, C, g, J, Jdot, tau_f) -> dict[str, ca.SX]:
-    """Mx, Bx, gx, fx and Ṁx (eqs. 2-5) from joint-space expressions in q and dq."""
+    """Mx, Bx, gx, fx, Ṁx, J̄ and Nᵀ from joint-space expressions in q and dq.
+
+    Square J (n = m): eqs. (2)-(5) with J⁻¹, J̄ = J⁻¹ and Nᵀ = 0 (the expressions of Mx, Bx,
+    gx, fx, Ṁx are exactly the square ones). n > m: :func:`redundant_operational_terms`.
+    Fewer joints than task rows (n < m) has no operational space: ``ValueError``.
+    """
+    m, n = J.shape
+    if n < m:
+        raise ValueError(f"operational-space terms need at least as many joints as task rows, got J of {m} x {n}")
+    if n > m:
+        return redundant_operational_terms(q, dq, M, C, g, J, Jdot, tau_f)
     Jinv = jacobian_inverse(J)
     JinvT = Jinv.T
     Mx = JinvT @ M @ Jinv
@@ -36,7 +83,7 @@ def operational_terms(q, dq, M, C, g, J, Jdot, tau_f) -> dict[str, ca.SX]:
     gx = JinvT @ g
     fx = JinvT @ tau_f
     Mx_dot = ca.reshape(ca.jtimes(ca.vec(Mx), q, dq), Mx.shape)
-    return {"Mx": Mx, "Bx": Bx, "gx": gx, "fx": fx, "Mx_dot": Mx_dot}
+    return {"Mx": Mx, "Bx": Bx, "gx": gx, "fx": fx, "Mx_dot": Mx_dot, "Jbar": Jinv, "N_T": ca.SX.zeros(n, n)}
 
 
 def rotation_log(R: ca.SX) -> ca.SX:

@@ -35,18 +35,26 @@ def diag_index(name: str) -> int:
 class NNLayout:
     """Where each network's weights sit in the NN controller's state vector s.
 
-    s = [∫e (6), then for each network M, B, g, f: W (k x outputs, column-major), V (l x k)].
-    Network outputs: M̂x and B̂x are 6x6 (36 outputs, index i + 6 j for entry (i, j)),
-    ĝx and f̂x are 6-vectors.
+    s = [∫e (m), then for each network M, B, g, f: W (k x outputs, column-major), V (l x k)],
+    m the task dimension (6 for the pose task, 3 for the position task). Network outputs: M̂x
+    and B̂x are m x m (m² outputs, index i + m j for entry (i, j)), ĝx and f̂x are m-vectors;
+    the inputs are sized by the n joints. For the PUMA 560 (n = m = 6) ∫e has 6 numbers and
+    M̂x, B̂x 36 outputs.
     """
 
     hidden: tuple[int, ...]
     inputs: tuple[int, ...]
     outputs: tuple[int, ...]
 
+    @property
+    def task_dim(self) -> int:
+        """m: the size of ĝx's output (the task dimension)."""
+        return self.outputs[NETWORKS.index("g")]
+
     def slices(self) -> dict:
         """``{"eint": slice, "W_M": slice, "V_M": slice, ..., "size": int}``."""
-        out, offset = {"eint": slice(0, 6)}, 6
+        m = self.task_dim
+        out, offset = {"eint": slice(0, m)}, m
         for net, k, l, m in zip(NETWORKS, self.hidden, self.inputs, self.outputs):
             out[f"W_{net}"] = slice(offset, offset + k * m)
             offset += k * m
@@ -56,18 +64,23 @@ class NNLayout:
         return out
 
 
-def nn_layout(n: int, cfg: NNConfig) -> NNLayout:
-    """The layout for ``n`` joints; inputs z_M = [1, q], z_B = [1, q, q̇], z_g = [1, q], z_f = [1, q̇]."""
+def nn_layout(n: int, cfg: NNConfig, m: int = 6) -> NNLayout:
+    """The layout for ``n`` joints and an ``m``-D task (6: pose, 3: position; m <= n): inputs
+    z_M = [1, q], z_B = [1, q, q̇], z_g = [1, q], z_f = [1, q̇] (sized by n); outputs in the task
+    space, M̂x, B̂x m x m and ĝx, f̂x m-vectors."""
+    if not 1 <= m <= n:
+        raise ValueError(f"NN layout: task dimension m = {m} must be between 1 and the joints n = {n}")
     return NNLayout(
         hidden=tuple(cfg.hidden),
         inputs=(1 + n, 1 + 2 * n, 1 + n, 1 + n),
-        outputs=(n * n, n * n, n, n),
+        outputs=(m * m, m * m, m, m),
     )
 
 
-def nn_initial_state(n: int, cfg: NNConfig) -> np.ndarray:
-    """s0: zero integral, W = 0, V uniform in [-v_init, v_init] from the seed."""
-    layout = nn_layout(n, cfg)
+def nn_initial_state(n: int, cfg: NNConfig, m: int = 6) -> np.ndarray:
+    """s0: zero integral, W = 0, V uniform in [-v_init, v_init] from the seed (V is sized by
+    the inputs alone, so the draws do not depend on m)."""
+    layout = nn_layout(n, cfg, m)
     sl = layout.slices()
     s0 = np.zeros(sl["size"])
     rng = np.random.default_rng(cfg.seed)

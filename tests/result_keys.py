@@ -170,6 +170,8 @@ BENCH_JSON = frozenset({  # ospnn bench --json
     *(f"instructions.{f}{k}" for f in ("M", "C", "g", "rnea", "aba", "Mx", "Bx", "gx",
                                        "ctrl_id", "ctrl_pdg", "ctrl_nn", "plant_step")
       for k in ("", ".nominal", ".parametric", ".ratio")),
+    # issue 13: the null-space projector Nᵀ and its parametric form (the posture term of redundant arms)
+    *(f"instructions.N_T{k}" for k in ("", ".nominal", ".parametric", ".ratio")),
     "compiles_after_change", "changes",
     *(f"{group}.{k}" for group in ("compiles_after_change", "changes") for k in ("gain", "trajectory", "seed", "payload")),
     "peers", "peers.mujoco",
@@ -277,6 +279,8 @@ MODEL_SUMMARY = frozenset({  # the report's .data.json model_summary
     "timings_s.operational_build", "urdf",
     # issue 10: the parametric Functions (pi as the last input), their instruction counts
     *(f"instructions.{f}_p" for f in ("M", "C", "g", "rnea", "aba", "Mx", "Bx", "gx")),
+    # issue 13: the dynamically consistent inverse J̄ and the null-space projector Nᵀ
+    "instructions.Jbar", "instructions.N_T", "instructions.N_T_p",
     # issue 10: the dynamic parameters and their physical consistency (plant, model: None at the defaults)
     "dynamic_parameters", "dynamic_parameters.size", "physical_consistency", "physical_consistency.model",
     "physical_consistency.plant", "physical_consistency.nominal", "physical_consistency.nominal.bodies",

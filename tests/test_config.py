@@ -28,7 +28,11 @@ from ospnn.core.errors import OspnnError
 # implementation (fe9aee5baecb, aa90fc372d71, 7978914d9f2d) until issue 10 added the
 # [plant.payload] and [model_error] sections (defaults: no payload, exact model), which every
 # resolved configuration now lists; the values of the older sections did not change.
-DIGESTS = {None: "1c92ee30edb8", "realtime": "7102e1c8d270", "realtime-observer": "5e0e95622fe5"}
+# Issue 13 added model.locked_joints (default: none) and model.task (default: "pose") to every
+# resolved configuration: 1c92ee30edb8, 7102e1c8d270, 5e0e95622fe5 before, same values otherwise.
+# Issue 13 then added [controllers.posture] (the null-space posture term of redundant arms; unused
+# for 6 joints): ca385a7b0c92, 4d26cf37fa0e, 01212b82a7b0 before, same values otherwise.
+DIGESTS = {None: "8bc8003b26e6", "realtime": "cd8d71947a92", "realtime-observer": "41ecd9f4ae7d"}
 
 
 def test_defaults_round_trip():
@@ -180,6 +184,8 @@ SPEC: dict[str, tuple] = {
     "model.robot": ("str", None),
     "model.frame": ("str", None),
     "model.max_jacobian_condition": ("float", ("min", 1.0)),
+    "model.task": ("str", ("pose", "position")),
+    # model.locked_joints is a table of joint names (default empty: no leaf); tests/test_robots.py
     "friction.enabled": ("bool",),
     "friction.stiction_ratio": ("float", "nonneg"),
     "friction.stribeck_velocity": ("float", "pos"),
@@ -205,6 +211,9 @@ SPEC: dict[str, tuple] = {
     "controllers.nn.kappa": ("float", "pos"),
     "controllers.nn.v_init": ("float", "pos"),
     "controllers.nn.seed": ("int", None),
+    "controllers.posture.k0": ("scale", "nonneg"),  # a number >= 0, or a non-empty list of them
+    "controllers.posture.d0": ("scale", "nonneg"),
+    "controllers.posture.q_rest": ("floats", None, None),
     "simulation.control_rate": ("float", "pos"),
     "simulation.substeps": ("int", "pos"),
     "simulation.log_decimation": ("int", "pos"),

@@ -224,13 +224,15 @@ def puma7(tmp_path_factory):
     ["simulate", "--controller", "pdg", "--out", "{tmp}/o"], ["bench"],
     ["verify", "--out", "{tmp}/o"], ["report", "--out", "{tmp}/r.pdf"],
 ])
-def test_seven_joints_refused_before_any_work(command, puma7, tmp_path, capsys, no_long_work):
-    urdf, config = puma7
-    assert main([a.format(tmp=tmp_path) for a in command] + ["--config", str(config)]) == 2
+def test_fewer_joints_than_task_rows_refused_before_any_work(command, tmp_path, capsys, no_long_work):
+    # issue 13: redundant arms (nv > 6) are controlled now; a pose task on 5 joints is refused
+    config = tmp_path / "puma5.toml"
+    config.write_text('[model]\nlocked_joints = {joint6 = 0.0}\n')
+    out = tmp_path / "run"
+    assert main([a.format(tmp=out) for a in command] + ["--config", str(config)]) == 2
     line = one_error_line(capsys, command[0])
-    assert f"({urdf}) has 7 joints" in line
-    assert "the operational-space controllers need exactly 6 (nv = 6)" in line
-    assert list(tmp_path.iterdir()) == []
+    assert "model.task = 'pose' has 6 rows, but the robot has only 5 free joints (nv = 5" in line
+    assert not out.exists()
 
 
 def test_seven_joint_model_has_joint_space_terms_only(puma7):
@@ -245,17 +247,14 @@ def test_seven_joint_model_has_joint_space_terms_only(puma7):
     np.testing.assert_allclose(m.M(q), np.triu(M) + np.triu(M, 1).T, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(m.g(q), pin.computeGeneralizedGravity(pm, data, q), rtol=1e-12, atol=1e-12)
     assert m.J(q).shape == (6, 7)
-    for name in OPERATIONAL_FUNCTIONS:
-        assert name not in m.functions and m.functions.get(name) is None
-        with pytest.raises(OperationalSpaceError, match=f"term {name} needs exactly 6"):
-            m.functions[name]
-    with pytest.raises(OperationalSpaceError, match="has 7 joints") as exc:
-        m.Mx(q)
-    assert str(exc.value).startswith("robot 'puma560'")  # plain, not KeyError's quoted repr
+    # issue 13: a redundant arm has the (Khatib) operational terms; tests/test_redundant.py checks them
+    assert all(name in m.functions for name in OPERATIONAL_FUNCTIONS)
+    assert m.Mx(q).shape == (6, 6) and m.N_T(q).shape == (7, 7)
     with pytest.raises(KeyError) as plain:
         m.functions["no_such_function"]
     assert not isinstance(plain.value, OspnnError)
-    with pytest.raises(OperationalSpaceError, match="controllers need exactly 6"):
+    # issue 13: the controllers take a redundant arm; the 6-joint default pose does not fit it
+    with pytest.raises(ScenarioError, match=r"trajectory.centre_configuration needs 7 values"):
         make_scenario(m, Config())
 
 
@@ -278,7 +277,8 @@ def test_real_entry_point_prints_one_line_and_no_traceback(puma7, tmp_path):
                            "--out", str(tmp_path / "o")], capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
-    assert "has 7 joints" in proc.stderr
+    # issue 13: a 7-joint arm is controlled now; the PUMA's 6-joint default pose does not fit it
+    assert "trajectory.centre_configuration needs 7 values" in proc.stderr
 
 
 

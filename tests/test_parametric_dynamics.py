@@ -155,11 +155,10 @@ def test_mass_matrix_is_symmetric_and_the_columns_of_rnea(puma, pi0, factors, se
     assert_close(M, columns, PINOCCHIO_TOL, "M_p vs rnea_p - g_p")
 
 
-def test_seven_joint_robot_has_parametric_joint_terms_only(tmp_path):
-    """nv != 6: M_p, ... exist and match Pinocchio; Mx_p, ... are refused like Mx."""
+def test_seven_joint_robot_has_parametric_joint_and_operational_terms(tmp_path):
+    """nv = 7: M_p, ... exist and match Pinocchio; Mx_p, ... exist (the redundant forms)."""
     from test_errors import seven_joint_urdf
     from ospnn.symbolic import load_model
-    from ospnn.symbolic.model import OperationalSpaceError
 
     m = load_model(seven_joint_urdf(tmp_path))
     pi0 = nominal_pi(m.description)
@@ -168,10 +167,13 @@ def test_seven_joint_robot_has_parametric_joint_terms_only(tmp_path):
     q = np.linspace(-0.5, 0.6, 7)
     g = pin.computeGeneralizedGravity(model, model.createData(), q)
     assert_close(dense(m.functions["g_p"](q, pi)), g, PINOCCHIO_TOL, "g_p (7 joints)")
+    # issue 13: a redundant arm has the parametric operational terms too; at the nominal pi they
+    # are the nominal ones (tests/test_redundant.py checks those against Pinocchio)
     for name in PARAMETRIC_OPERATIONAL_FUNCTIONS:
-        assert name not in m.functions
-        with pytest.raises(OperationalSpaceError, match=f"term {name} needs exactly 6"):
-            m.functions[name]
+        base = m.functions[name[:-2]]
+        args = [q] + ([np.linspace(-1, 1, 7)] if base.n_in() == 2 else [])
+        # 1e-8: the added link's inertia is 1e-5 kg m², so cond(M) and the rounding of Bx are large
+        assert_close(dense(m.functions[name](*args, pi0)), dense(base(*args)), 1e-8, f"{name} at nominal pi")
 
 
 def test_armature_option_sets_only_the_nominal_forms(puma, pi0, tmp_path):

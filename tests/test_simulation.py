@@ -146,9 +146,11 @@ def test_unreachable_circle_is_refused(default_setup):
 
 def test_circle_near_singularity_is_refused():
     """A circle whose Jacobian condition exceeds the configured limit is refused with the point."""
-    cfg = config_from_dict({"model": {"max_jacobian_condition": 5.0}})
+    # cond(J) is 7.9 at the centre configuration (a regular nominal pose: a singular one is
+    # refused before the circle, tests/test_robots.py) and 9.4 at the circle's first point
+    cfg = config_from_dict({"model": {"max_jacobian_condition": 8.0}})
     model = load_model(config=cfg)
-    assert model.jacobian_condition(cfg.trajectory.centre_configuration) > 5.0
+    assert model.jacobian_condition(cfg.trajectory.centre_configuration) < 8.0
     with pytest.raises(ScenarioError, match=r"circle point 0 of 360 at .* passes near a singularity: q = .* cond\(J\) = "):
         make_scenario(model, cfg)
 

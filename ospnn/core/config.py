@@ -190,9 +190,16 @@ class ModelConfig(_Section):
     _key: ClassVar[str] = "model"
 
     robot: Text = "puma560"
-    """A shipped robot name (``puma560``) or a URDF file path."""
+    """A shipped robot name (``puma560``, ``ur5``, ``panda``) or a URDF file path."""
     frame: Text = "ee"
     """End-effector frame name in the URDF (for the PUMA 560: DH frame 6)."""
+    locked_joints: dict[Text, Number] = Field(default_factory=dict)
+    """Joints held fixed at the given positions (rad or m), ``{name = value, ...}``: the model is
+    Pinocchio's reduced model (``buildReducedModel``) without them, on the native and the Python
+    side alike. Each name must be a 1-DoF joint of the URDF and each value inside its limits."""
+    task: Annotated[Text, _one_of(("pose", "position"))] = "pose"
+    """Operational task: ``pose`` (6-D, position and orientation) or ``position`` (3-D, the
+    frame origin only; J's first three rows). A pose task needs at least 6 joints."""
     max_jacobian_condition: Annotated[Number, _positive(minimum=1.0)] = 1.0e4
     """Poses where cond(J) exceeds this are refused as (near) singular."""
 
@@ -304,6 +311,44 @@ class NNConfig(_Section):
     """Seed of the first-layer initialisation."""
 
 
+def _joint_gain_value(value):
+    """A gain: one number for every joint, or a non-empty list of one per joint (the count is
+    checked where the robot is known). Bools, strings and non-finite values are refused."""
+
+    def number(v, item=None):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise _Invalid(f"must be a number or a list of numbers (one per joint), got {v!r}", item=item)
+        if not math.isfinite(v):
+            raise _Invalid(f"must be finite, got {v!r}", item=item)
+        return float(v)
+
+    if isinstance(value, (list, tuple)):
+        if not value:
+            raise _Invalid("must be a number or a non-empty list of numbers (one per joint), got []")
+        return tuple(number(v, i) for i, v in enumerate(value))
+    return number(value)
+
+
+JointGains = Annotated[float | tuple[float, ...], BeforeValidator(_joint_gain_value), _positive(allow_zero=True)]
+"""A non-negative gain for every joint, or one per joint."""
+
+
+class PostureConfig(_Section):
+    """The null-space posture term of redundant arms (more joints than task rows, n > m):
+    τ = Jᵀ F + Nᵀ τ₀ with τ₀ = −K₀ (q − q_rest) − D₀ q̇ (Khatib 1987). Inverse dynamics and
+    PD + gravity project τ₀ with the dynamically consistent Nᵀ = I − Jᵀ J̄ᵀ of the model, the
+    NN controller (no model) with the kinematic I − J⁺ J. Unused for n = m (the PUMA 560, UR5)."""
+
+    _key: ClassVar[str] = "controllers.posture"
+
+    k0: JointGains = 20.0
+    """K₀ (N m/rad, >= 0): one value for every joint, or one per joint."""
+    d0: JointGains = 5.0
+    """D₀ (N m s/rad, >= 0): one value for every joint, or one per joint."""
+    q_rest: Numbers = ()
+    """Rest posture (rad), one per joint; empty: the trajectory's ``centre_configuration``."""
+
+
 class ControllersConfig(_Section):
     """Gains of the three controllers. The paper gives none; the defaults were chosen by
     experiment on the default circle (critically damped 50 rad/s inverse dynamics; PD + gravity
@@ -318,6 +363,8 @@ class ControllersConfig(_Section):
     """PD plus gravity compensation."""
     nn: NNConfig = Field(default_factory=NNConfig)
     """The NN adaptive controller."""
+    posture: PostureConfig = Field(default_factory=PostureConfig)
+    """Null-space posture term of redundant arms (n > task dimension)."""
 
 
 class SimulationConfig(_Section):

@@ -3,11 +3,16 @@
 // inertias and armature as constants, M_p, C_p, g_p, rnea_p, aba_p with them as the last input
 // pi (10 dynamic parameters per body, then the nv armatures), and fk, J, Jdot.
 //
-//   ospnn-derive --urdf FILE --frame NAME --armature a1,...,anv --out DIR
+//   ospnn-derive --urdf FILE --frame NAME --armature a1,...,anv [--lock j1=v1,...] --out DIR
+//
+// --lock: joints locked at the given positions (rad or m) with pinocchio::buildReducedModel
+// before anything else (so --armature has one value per remaining joint).
 //   ospnn-derive --version
 //
 // Exit status 0 on success, 2 on bad arguments or input; the message goes to stderr.
 #include "derive.hpp"
+#include "pinocchio/algorithm/joint-configuration.hpp"
+#include "pinocchio/algorithm/model.hpp"
 #include "pinocchio/parsers/urdf.hpp"
 
 #include <cstdlib>
@@ -32,11 +37,32 @@ namespace
     }
     return values;
   }
+
+  // "name=value,name=value" -> pairs; an empty text gives none.
+  std::vector<std::pair<std::string, double>> parse_locks(const std::string & text)
+  {
+    std::vector<std::pair<std::string, double>> locks;
+    std::stringstream stream(text);
+    std::string item;
+    while (std::getline(stream, item, ','))
+    {
+      const std::size_t eq = item.find('=');
+      if (eq == std::string::npos || eq == 0)
+        throw std::invalid_argument("--lock item '" + item + "' is not name=value");
+      std::size_t used = 0;
+      const std::string number = item.substr(eq + 1);
+      const double value = std::stod(number, &used);
+      if (used != number.size())
+        throw std::invalid_argument("not a number: '" + number + "'");
+      locks.emplace_back(item.substr(0, eq), value);
+    }
+    return locks;
+  }
 } // namespace
 
 int main(int argc, char ** argv)
 {
-  std::string urdf, frame, armature, out;
+  std::string urdf, frame, armature, lock, out;
   for (int i = 1; i < argc; ++i)
   {
     const std::string arg = argv[i];
@@ -58,6 +84,8 @@ int main(int argc, char ** argv)
       frame = value;
     else if (arg == "--armature")
       armature = value;
+    else if (arg == "--lock")
+      lock = value;
     else if (arg == "--out")
       out = value;
     else
@@ -75,6 +103,28 @@ int main(int argc, char ** argv)
   {
     pinocchio::Model model;
     pinocchio::urdf::buildModel(urdf, model);
+    if (!lock.empty())
+    {
+      std::vector<pinocchio::JointIndex> locked;
+      Eigen::VectorXd reference = pinocchio::neutral(model);
+      for (const auto & [name, value] : parse_locks(lock))
+      {
+        if (!model.existJointName(name))
+        {
+          std::cerr << "ospnn-derive: --lock names unknown joint '" << name << "'\n";
+          return 2;
+        }
+        const pinocchio::JointIndex id = model.getJointId(name);
+        if (model.nqs[id] != 1)
+        {
+          std::cerr << "ospnn-derive: --lock joint '" << name << "' is not a 1-DoF joint\n";
+          return 2;
+        }
+        reference[model.idx_qs[id]] = value;
+        locked.push_back(id);
+      }
+      model = pinocchio::buildReducedModel(model, locked, reference);
+    }
     if (!armature.empty())
     {
       const std::vector<double> values = parse_list(armature);
