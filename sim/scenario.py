@@ -96,7 +96,7 @@ def make_circle(model: SymbolicModel, config: Config) -> Circle:
 def make_scenario(model: SymbolicModel, config: Config) -> Scenario:
     """Build and check the scenario; raise :class:`ScenarioError` naming any bad point.
 
-    A robot without exactly 6 joints is refused first
+    A robot with fewer free joints than the task's dimension is refused first
     (:class:`~ospnn.symbolic.model.OperationalSpaceError`): every controller works in the
     operational space.
     """
