@@ -1,65 +1,109 @@
-"""Ideal weights, ZM, wM and the ultimate bounds br, bZ̃ (56-57), checked against a run.
+"""The ultimate bounds br, bZ̃ (56)-(57) over a family of ideal-weight fits, checked on a run and
+tested, with V̇ of (47) evaluated exactly, at constructed states outside the bound.
 
-Estimates, not certified bounds; the assumptions, plainly:
+What is computed exactly and what is an estimate:
 
-* **Ideal weights Z.** Each network has the controller's architecture and inputs
-  (z_M = [1, q] -> vec Mx, z_B = [1, q, q̇] -> vec Bx, z_g = [1, q] -> gx, z_f = [1, q̇] -> fx;
-  sigmoid hidden layer of the configured size). The first layer is **fixed** at the
-  controller's seeded initial V0 (:func:`ospnn.codegen.controllers.nn_initial_state`), not trained;
-  the second layer W is the linear least-squares fit (optionally ridge-regularised) to the
-  true Mx, Bx, gx, fx over the region's samples. Z stacks every W and V (the controller's
-  state layout without ∫e), ZM = ‖Z‖ (Frobenius norm of all weights). The fit's residual ε is
-  reported per network; a network that cannot represent its term (f̂x sees only q̇, the true fx
-  depends on q too) leaves a large ε, which enters w.
-* **wM.** The whole error w of (36) is evaluated along the simulated default NN run *exactly*
-  as w = η − ξ (34): η = (Mx − M̂x) ẍr + (Bx − B̂x) ẋr + (gx − ĝx) + (fx − f̂x) from the true
-  model and the logged estimates (17), ξ from (35) with the ideal weights above. wM is the
-  largest ‖w(t)‖ over the whole run (transient included): a bound observed on one run, not
-  proven for all.
+* **Ideal weights Z (a choice, not a fact).** Each network keeps the controller's architecture
+  and inputs (z_M = [1, q] -> vec Mx, z_B = [1, q, q̇] -> vec Bx, z_g = [1, q] -> gx and z_f ->
+  fx with z_f as ``controllers.nn.friction_input`` sets it, :func:`ospnn.symbolic.problem.network_inputs`;
+  sigmoid hidden layer of the configured size). A *fit* is a first layer V, held fixed, and
+  the second layer W fitted by ridge-regularised linear least squares to the true Mx, Bx, gx,
+  fx (the plant's π) over seeded samples of the region. Z stacks every W and V (the
+  controller's state layout without ∫e); ZM = ‖Z‖ (Frobenius norm of all weights). ZM and wM,
+  hence br and bZ̃, depend on the fit, so :func:`fit_family` tries every first layer of
+  :func:`first_layer_choices` (the controller's seeded V0, V0 scaled, fresh seeded draws, a draw
+  normalised to the region's inputs, the controller's own V̂ at the end of the run) with every
+  ridge of :data:`DEFAULT_RIDGES`; :func:`analyse` reports the fit with the smallest br (and,
+  apart, the one with the smallest bZ̃) and the plain fit (seeded V0, no ridge). Choosing the
+  tightest of a family is legitimate: the theorem holds for any ideal weights with ‖w‖ ≤ wM.
+* **wM (an estimate).** w of (36) is evaluated along the simulated NN run exactly as
+  w = η − ξ (34): η = (Mx − M̂x) ẍr + (Bx − B̂x) ẋr + (gx − ĝx) + (fx − f̂x) from the true model
+  and the logged estimates (17), ξ (35) from the ideal weights. wM is the largest ‖w(t)‖ over
+  the whole run (transient included): a bound observed on one run, not proven for all states.
 * **Kv,m** = min(kv), **κ** = kappa, from the configuration. Kv mixes units (N s/m for
   position, N m s/rad for orientation); so do r and Z̃, as in the paper.
-* **Run checks.** After the transient (default: ramp_time + one period), the fraction of
-  logged time with ‖r(t)‖ ≤ br and ‖Z̃(t)‖ ≤ bZ̃ (Z̃ = Z − Ẑ(t) from the logged state); V of (47)
-  along the run with the symbolic Mx, dV/dt by central differences of the logged V, and the
-  fraction of the samples outside the set {‖r‖ ≤ br and ‖Z̃‖ ≤ bZ̃} where dV/dt < 0 (``None``
-  when the run never leaves the set: the check is then vacuous and says so).
+* **Run checks (estimates).** After the transient (default: ramp_time + one period), the
+  fraction of logged time with ‖r(t)‖ ≤ br and ‖Z̃(t)‖ ≤ bZ̃; V of (47) along the run, dV/dt by
+  central differences of the logged V and the fraction of the samples outside the bound set
+  with dV/dt < 0 (``None`` when no sample lies outside: a statistic over an empty set is not
+  reported). ``br_over_max_r`` = br / (largest post-transient ‖r‖) says how conservative br is.
+* **Constructed states (exact at each state).** Joint states (q, q̇) sampled from the region
+  and times t after the transient; half with ‖r‖ = 1.1-3 × br (a random direction, the weights
+  a logged state of the run), half with Z̃ along a seeded random direction, ‖Z̃‖ = 1.1-3 × bZ̃
+  (Ẑ = Z − Z̃, ‖r‖ log-uniform up to br); r is set through ∫e (r = ė + Λe + Λi∫e). At each,
+  V̇ is the exact (to rounding) time derivative of V (47), V = ½ rᵀMx r + ½ Σ ‖W̃‖²/F +
+  ½ Σ ‖Ṽ‖²/G, by CasADi forward-mode differentiation along the continuous-time closed loop:
+  the plant q̈ = aba(q, q̇, τ − τf(q̇); π_plant) with the friction (6), τ the NN controller's own
+  generated expression (14) (ideal sensing: it sees the true q̇), Ẑ' the weight laws (38)-(45)
+  with e-modification and d∫e/dt = e, both taken from the same generated controller. Ṁx's term
+  ½ rᵀṀx r is in it (Mx depends on q), so are the orientation error's true rate and every
+  higher-order term (55) bounds. Not modelled: the sampled-data loop (ZOH torque, Euler
+  weights at the control rate), the torque limit and non-ideal sensing. Reported: the fraction
+  with V̇ < 0, the worst (largest) V̇ and its state, whether ‖w‖ ≤ wM held there (the theorem's
+  assumption) and whether V̇ ≤ the right-hand side of (55). tests/test_lyapunov.py checks V̇
+  against a central difference of V along the numpy reference loop (:mod:`ospnn.sim.reference`).
+* **Frozen layers.** A zero adaptation gain F or G (config) freezes that layer at its initial
+  weights; its term ½ ‖W̃‖²/F of (47) is then infinite but constant. It is left out of V, only
+  for the frozen layer: V̇ is unchanged by dropping a constant, and the frozen layer's weight
+  error still counts in ‖Z̃‖. Constructed states keep frozen layers at their initial weights
+  (the only reachable value). With a frozen layer the theorem's hypothesis F, G > 0 fails, so
+  br, bZ̃ are reported but not guaranteed even given wM.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ospnn.analysis.evaluate import batch
-from ospnn.symbolic.problem import NETWORKS, nn_initial_state, nn_layout
+from ospnn.core.config import NNConfig
+from ospnn.symbolic.problem import NETWORKS, network_inputs, nn_initial_state, nn_layout
 from ospnn.symbolic.trajectory import circle
 
+DEFAULT_RIDGES = (0.0, 1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0)
+"""Relative ridge weights of the family (times the largest squared singular value of σ(zV))."""
+PLAIN_FIRST_LAYER = "seeded V0"
+"""The label of the controller's own seeded first layer (the plain fit's)."""
+DEFAULT_CONSTRUCTED = 240
+"""Constructed states outside the bound (half with ‖r‖ > br, half with ‖Z̃‖ > bZ̃)."""
+OUTSIDE_SCALE = (1.1, 3.0)
+"""Constructed ‖r‖ (or ‖Z̃‖) is this range times br (or bZ̃), uniform."""
+_DEFAULT_FRICTION_INPUT = NNConfig().friction_input
 
 
 @dataclass(frozen=True)
 class IdealWeights:
-    """Fitted ideal weights per network: W (k x m), V (l x k), and the fit residuals."""
+    """Fitted ideal weights per network: W (k x m), V (l x k), the fit residuals, and the fit's
+    description (``first_layer`` label, relative ``ridge``)."""
 
     W: dict
     V: dict
     residuals: dict
+    first_layer: str = PLAIN_FIRST_LAYER
+    ridge: float = 0.0
 
     @property
     def ZM(self) -> float:
         """‖Z‖: Frobenius norm of all ideal weights W and V together."""
         return float(np.sqrt(sum(np.sum(self.W[n] ** 2) + np.sum(self.V[n] ** 2) for n in NETWORKS)))
 
+    def describe(self) -> str:
+        return f"first layer {self.first_layer}, relative ridge {self.ridge:g}"
+
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-x))
 
 
-def network_input(net: str, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-    """z for network ``net`` at N states, shape (N, l): [1, q], [1, q, q̇], [1, q] or [1, q̇]."""
-    one = np.ones((len(q), 1))
-    return {"M": lambda: np.hstack([one, q]), "B": lambda: np.hstack([one, q, dq]),
-            "g": lambda: np.hstack([one, q]), "f": lambda: np.hstack([one, dq])}[net]()
+def network_input(net: str, q: np.ndarray, dq: np.ndarray, friction_input: str = _DEFAULT_FRICTION_INPUT) -> np.ndarray:
+    """z for network ``net`` at N states, shape (N, l): the leading 1, then q and/or q̇ as
+    :func:`~ospnn.symbolic.problem.network_inputs` says for ``friction_input`` (the
+    configuration's ``controllers.nn.friction_input``; default: the configuration default)."""
+    signals = {"q": np.atleast_2d(q), "dq": np.atleast_2d(dq)}
+    names = network_inputs(friction_input)[net]
+    return np.hstack([np.ones((len(signals["q"]), 1)), *(signals[x] for x in names)])
 
 
 def vec(A: np.ndarray) -> np.ndarray:
@@ -67,11 +111,62 @@ def vec(A: np.ndarray) -> np.ndarray:
     return A.transpose(0, 2, 1).reshape(len(A), -1)
 
 
-def network_targets(model, q: np.ndarray, dq: np.ndarray) -> dict[str, np.ndarray]:
-    """True vec Mx, vec Bx (N, 36), gx, fx (N, 6) at N states (the networks' targets)."""
+def network_targets(model, q: np.ndarray, dq: np.ndarray, pi: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """True vec Mx, vec Bx (N, m²), gx, fx (N, m) at N states (the networks' targets).
+
+    ``pi``: the dynamic parameters (the plant's π_plant); None: the model's nominal Functions.
+    """
     f = model.functions
-    return {"M": vec(batch(f["Mx"], q)), "B": vec(batch(f["Bx"], q, dq)),
-            "g": batch(f["gx"], q), "f": batch(f["fx"], q, dq)}
+    if pi is None:
+        Mx, Bx, gx = batch(f["Mx"], q), batch(f["Bx"], q, dq), batch(f["gx"], q)
+    else:
+        P = np.broadcast_to(np.asarray(pi, dtype=float), (len(q), len(pi)))
+        Mx, Bx, gx = batch(f["Mx_p"], q, P), batch(f["Bx_p"], q, dq, P), batch(f["gx_p"], q, P)
+    return {"M": vec(Mx), "B": vec(Bx), "g": gx, "f": batch(f["fx"], q, dq)}
+
+
+def _residual(Y: np.ndarray, E: np.ndarray, rank: int) -> dict:
+    return {"relative_rms": float(np.linalg.norm(E) / max(np.linalg.norm(Y), 1e-300)),
+            "max_abs": float(np.abs(E).max()), "rank": int(rank)}
+
+
+def _thin_svd(Phi: np.ndarray, Y: np.ndarray, block: int = 200) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(s, Vᵀ, UᵀY) of the thin SVD Phi = U diag(s) Vᵀ, through a blocked Householder QR (TSQR).
+
+    As accurate as ``np.linalg.svd(Phi)``; built from small LAPACK calls because OpenBLAS runs
+    the tall SVD multithreaded, which stalls (0.3 ms -> 80 ms) on a machine already loaded.
+    """
+    Rs, QtY = [], []
+    for i in range(0, len(Phi), block):
+        Q, R = np.linalg.qr(Phi[i:i + block])
+        Rs.append(R)
+        QtY.append(Q.T @ Y[i:i + block])
+    Q, R = np.linalg.qr(np.vstack(Rs))
+    Ur, s, Vt = np.linalg.svd(R, full_matrices=False)
+    return s, Vt, Ur.T @ (Q.T @ np.vstack(QtY))
+
+
+def ridge_fits(Phi: np.ndarray, Y: np.ndarray, ridges) -> list[tuple[np.ndarray, dict]]:
+    """W (k x m) for Y ≈ Phi W at every relative ridge, from one SVD of Phi (N x k).
+
+    Ridge λ minimises ‖Y − Phi W‖² + λ s_max² ‖W‖² (s_max: Phi's largest singular value);
+    λ = 0 is the minimum-norm least squares (singular values below numpy's lstsq cut-off,
+    eps · max(N, k) · s_max, dropped). Returns ``[(W, residual), ...]`` in ``ridges``' order.
+    """
+    s, Vt, UtY = _thin_svd(Phi, Y)
+    s_max = s[0] if s.size else 0.0
+    out = []
+    for ridge in ridges:
+        if ridge > 0:
+            gain = s / (s**2 + ridge * s_max**2)
+            rank = int(np.sum(s > 0))
+        else:
+            keep = s > np.finfo(float).eps * max(Phi.shape) * s_max
+            gain = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
+            rank = int(keep.sum())
+        W = Vt.T @ (gain[:, None] * UtY)
+        out.append((W, _residual(Y, Y - Phi @ W, rank)))
+    return out
 
 
 def fit_second_layer(V: np.ndarray, z: np.ndarray, Y: np.ndarray, ridge: float = 0.0):
@@ -92,20 +187,7 @@ def fit_second_layer(V: np.ndarray, z: np.ndarray, Y: np.ndarray, ridge: float =
     residual : dict
         ``relative_rms`` ‖Y − ŶW‖_F / ‖Y‖_F, ``max_abs`` (units of the target), ``rank``.
     """
-    Phi = sigmoid(z @ V)
-    if ridge > 0:
-        s_max = np.linalg.norm(Phi, 2)
-        A = Phi.T @ Phi + ridge * s_max**2 * np.eye(Phi.shape[1])
-        W = np.linalg.solve(A, Phi.T @ Y)
-        rank = Phi.shape[1]
-    else:
-        W, _, rank, _ = np.linalg.lstsq(Phi, Y, rcond=None)
-    E = Y - Phi @ W
-    return W, {
-        "relative_rms": float(np.linalg.norm(E) / max(np.linalg.norm(Y), 1e-300)),
-        "max_abs": float(np.abs(E).max()),
-        "rank": int(rank),
-    }
+    return ridge_fits(sigmoid(z @ V), Y, (ridge,))[0]
 
 
 def _dims(config) -> tuple[int, int]:
@@ -113,27 +195,80 @@ def _dims(config) -> tuple[int, int]:
     return len(config.trajectory.centre_configuration), (6 if config.model.task == "pose" else 3)
 
 
+def _layout(config):
+    n, m = _dims(config)
+    return nn_layout(n, config.controllers.nn, m)
+
+
 def initial_first_layers(config) -> dict[str, np.ndarray]:
     """The controller's seeded V0 per network, each (l x k)."""
     cfg = config.controllers.nn
     n, m = _dims(config)
-    layout = nn_layout(n, cfg, m)
-    s0 = nn_initial_state(n, cfg, m)
-    return unpack_weights(s0, layout)[1]
+    return unpack_weights(nn_initial_state(n, cfg, m), nn_layout(n, cfg, m))[1]
+
+
+def first_layer_choices(config, z: dict[str, np.ndarray], learned: dict | None = None,
+                        seeds: tuple[int, ...] = (1, 2), scales: tuple[float, ...] = (0.5, 2.0)) -> dict[str, dict]:
+    """The family's first layers, ``{label: {net: V (l x k)}}``.
+
+    * ``"seeded V0"``: the controller's initial first layer (the plain fit's);
+    * ``"V0 x s"`` for each of ``scales``;
+    * ``"draw <seed>"``: fresh uniform draws in [-v_init, v_init] (seeds offset from the controller's);
+    * ``"normalised draw"``: uniform [-1, 1] weights on the inputs standardised over the fit
+      samples ``z`` (mean removed through the bias, scaled by the inverse standard deviation),
+      so every hidden unit works in the sigmoid's active range over the region;
+    * ``"learned V(T)"``: the controller's own V̂ at the end of the run, when ``learned`` is given.
+    """
+    cfg = config.controllers.nn
+    V0 = initial_first_layers(config)
+    out = {PLAIN_FIRST_LAYER: V0}
+    for s in scales:
+        out[f"V0 x {s:g}"] = {n: s * V0[n] for n in NETWORKS}
+    for seed in seeds:
+        rng = np.random.default_rng([cfg.seed, seed])
+        out[f"draw {seed}"] = {n: rng.uniform(-cfg.v_init, cfg.v_init, V0[n].shape) for n in NETWORKS}
+    rng = np.random.default_rng([cfg.seed, 1000])
+    norm = {}
+    for n in NETWORKS:
+        zn = z[n][:, 1:]
+        mu, sd = zn.mean(axis=0), zn.std(axis=0)
+        sd = np.where(sd > 1e-12, sd, 1.0)
+        R = rng.uniform(-1.0, 1.0, V0[n].shape)
+        rows = R[1:] / sd[:, None]
+        norm[n] = np.vstack([R[:1] - mu @ rows, rows])
+    out["normalised draw"] = norm
+    if learned is not None:
+        out["learned V(T)"] = {n: np.array(learned[n]) for n in NETWORKS}
+    return out
 
 
 def fit_ideal_weights(model, config, q: np.ndarray, dq: np.ndarray, ridge: float = 0.0,
                       V: dict | None = None, targets: dict | None = None) -> IdealWeights:
-    """Fit every network's W to its true term over the states (q, dq) (N, 6), first layer fixed.
+    """Fit every network's W to its true term over the states (q, dq) (N, n), first layer fixed.
 
-    ``V`` defaults to the controller's seeded V0; ``targets`` to :func:`network_targets`.
+    ``V`` defaults to the controller's seeded V0; ``targets`` to :func:`network_targets` at π_plant.
     """
     V = initial_first_layers(config) if V is None else V
-    targets = network_targets(model, q, dq) if targets is None else targets
+    targets = network_targets(model, q, dq, plant_parameters(model, config)) if targets is None else targets
+    fi = config.controllers.nn.friction_input
     W, res = {}, {}
     for net in NETWORKS:
-        W[net], res[net] = fit_second_layer(V[net], network_input(net, q, dq), targets[net], ridge)
-    return IdealWeights(W=W, V={n: V[n] for n in NETWORKS}, residuals=res)
+        W[net], res[net] = fit_second_layer(V[net], network_input(net, q, dq, fi), targets[net], ridge)
+    return IdealWeights(W=W, V={n: V[n] for n in NETWORKS}, residuals=res, ridge=float(ridge))
+
+
+def fit_family(first_layers: dict[str, dict], z: dict[str, np.ndarray], targets: dict[str, np.ndarray],
+               ridges=DEFAULT_RIDGES) -> list[IdealWeights]:
+    """Every first layer of ``first_layers`` with every ridge: ``len(first_layers) * len(ridges)`` fits
+    (one SVD per first layer and network)."""
+    family = []
+    for label, V in first_layers.items():
+        per_net = {net: ridge_fits(sigmoid(z[net] @ V[net]), targets[net], ridges) for net in NETWORKS}
+        for i, ridge in enumerate(ridges):
+            family.append(IdealWeights(W={n: per_net[n][i][0] for n in NETWORKS}, V={n: V[n] for n in NETWORKS},
+                                       residuals={n: per_net[n][i][1] for n in NETWORKS},
+                                       first_layer=label, ridge=float(ridge)))
+    return family
 
 
 def unpack_weights(s: np.ndarray, layout) -> tuple[dict, dict]:
@@ -164,71 +299,187 @@ def ultimate_bounds(wM: float, ZM: float, Kv_m: float, kappa: float) -> tuple[fl
     return float(br), float(bZ)
 
 
-def run_signals(model, config, scenario, run, ideal: IdealWeights) -> dict[str, np.ndarray]:
-    """Time series along a logged NN run (``log_state=True``), each of length N.
+def inverse_gains(config) -> tuple[np.ndarray, np.ndarray]:
+    """1/F and 1/G per network for V (47); 0 where the gain is 0 (a frozen layer: its term is
+    left out, see the module docstring)."""
+    cfg = config.controllers.nn
+    F, G = np.asarray(cfg.F, dtype=float), np.asarray(cfg.G, dtype=float)
+    return (np.where(F > 0, 1.0 / np.where(F > 0, F, 1.0), 0.0), np.where(G > 0, 1.0 / np.where(G > 0, G, 1.0), 0.0))
 
-    Returns ``t``, ``r`` (N, 6), ``r_norm``, ``r_norm_logged`` (the controller's own ‖r‖),
-    ``Z_tilde_norm``, ``eta_norm``, ``xi_norm``, ``w_norm`` and ``V`` (47).
+
+def frozen_layers(config) -> list[str]:
+    """``["W_M", "V_f", ...]``: the layers whose adaptation gain is 0."""
+    cfg = config.controllers.nn
+    return ([f"W_{n}" for n, g in zip(NETWORKS, cfg.F) if g == 0]
+            + [f"V_{n}" for n, g in zip(NETWORKS, cfg.G) if g == 0])
+
+
+# ----------------------------------------------------------------------------- w = η − ξ at many states
+
+
+@dataclass(frozen=True)
+class StateTerms:
+    """What w (36) needs at N states that does not depend on the ideal weights.
+
+    ``z`` (N, l), ``W_hat`` (N, k, m_out), ``V_hat`` (N, l, k), ``pre_hat`` = V̂ᵀz and ``sig_hat``
+    (N, k), ``y_hat`` (N, m_out) per network; ``regress`` the vector each matrix network
+    multiplies (ẍr for M, ẋr for B), (N, m); ``eta`` (N, m) = η of (17) from the true terms.
     """
-    if run.s_log is None:
-        raise ValueError("the run must be simulated with log_state=True")
+
+    z: dict
+    W_hat: dict
+    V_hat: dict
+    pre_hat: dict
+    sig_hat: dict
+    y_hat: dict
+    regress: dict
+    eta: np.ndarray
+    W_hat_sig_prime: dict
+    """Ŵ ∘ σ̂' (N, k, m_out): ξ's first-layer term is Σ_k of it times Ṽᵀz."""
+    base: dict
+    """ŷ + Ŵᵀ(σ̂' ∘ V̂ᵀz) (N, m_out): the part of ξ's output that no fit changes (subtracted)."""
+    m: int = field(default=6)
+
+
+def _apply(net: str, y: np.ndarray, regress: dict, m: int) -> np.ndarray:
+    """A network's output y (N, m_out) as its force (N, m): Y a for the matrix networks, y else."""
+    if net in regress:
+        return np.einsum("nji,nj->ni", y.reshape(len(y), m, m), regress[net])
+    return y
+
+
+def state_terms(config, q, dq_seen, truth: dict, xdot_r, xddot_r, W_hat: dict, V_hat: dict) -> StateTerms:
+    """:class:`StateTerms` at N states: the controller sees ``dq_seen``; ``truth`` from
+    :func:`network_targets` at the true state."""
+    fi = config.controllers.nn.friction_input
+    m = xdot_r.shape[1]
+    regress = {"M": xddot_r, "B": xdot_r}
+    z, pre, sig, yh, A, base = {}, {}, {}, {}, {}, {}
+    eta = np.zeros_like(xdot_r)
+    for net in NETWORKS:
+        z[net] = network_input(net, q, dq_seen, fi)
+        pre[net] = np.einsum("nlk,nl->nk", V_hat[net], z[net])
+        sig[net] = sigmoid(pre[net])
+        yh[net] = np.einsum("nkm,nk->nm", W_hat[net], sig[net])
+        A[net] = W_hat[net] * (sig[net] * (1 - sig[net]))[:, :, None]
+        base[net] = yh[net] + np.einsum("nkm,nk->nm", A[net], pre[net])
+        eta += _apply(net, truth[net] - yh[net], regress, m)
+    return StateTerms(z=z, W_hat=W_hat, V_hat=V_hat, pre_hat=pre, sig_hat=sig, y_hat=yh, regress=regress,
+                      eta=eta, W_hat_sig_prime=A, base=base, m=m)
+
+
+def whole_error(terms: StateTerms, ideal: IdealWeights, inv_F=None, inv_G=None,
+                norms: bool = True) -> dict[str, np.ndarray]:
+    """w = η − ξ (34)-(36) at the states of ``terms`` for the ideal weights ``ideal``.
+
+    ξ = Σ [W̃ᵀσ̂ + Ŵᵀ(σ̂' ∘ Ṽᵀz)] applied to the regressors (35). Returns ``w``, ``xi`` (N, m) and,
+    with ``norms``, ``Z_tilde_norm`` (N,) and ``lyap_weights`` (N,) = ½ Σ ‖W̃‖²/F + ½ Σ ‖Ṽ‖²/G,
+    the weight part of V (47) for ``inv_F``, ``inv_G`` (:func:`inverse_gains`; default: the
+    weights left out, zeros).
+    """
+    N = len(terms.eta)
+    xi = np.zeros_like(terms.eta)
+    zt2 = np.zeros(N)
+    lyap = np.zeros(N)
+    for idx, net in enumerate(NETWORKS):
+        W, V = ideal.W[net], ideal.V[net]
+        Wh = terms.W_hat[net]
+        # W̃ᵀσ̂ + Ŵᵀ(σ̂' ∘ Ṽᵀz) = Wᵀσ̂ + (Ŵ∘σ̂')ᵀ(Vᵀz) − base; einsum, not BLAS (whose threads stall under load)
+        xi_y = (np.einsum("nk,km->nm", terms.sig_hat[net], W)
+                + np.einsum("nkm,nk->nm", terms.W_hat_sig_prime[net], np.einsum("nl,lk->nk", terms.z[net], V))
+                - terms.base[net])
+        xi += _apply(net, xi_y, terms.regress, terms.m)
+        if norms:
+            w2 = np.sum((W[None] - Wh) ** 2, axis=(1, 2))
+            v2 = np.sum((V[None] - terms.V_hat[net]) ** 2, axis=(1, 2))
+            zt2 += w2 + v2
+            if inv_F is not None:
+                lyap += 0.5 * (w2 * inv_F[idx] + v2 * inv_G[idx])
+    out = {"w": terms.eta - xi, "xi": xi}
+    if norms:
+        out.update({"Z_tilde_norm": np.sqrt(zt2), "lyap_weights": lyap})
+    return out
+
+
+def _run_tracking(model, config, scenario, run):
+    """r, ẋr, ẍr (N, m) along a logged run (the controller's own, from the seen velocity)."""
     cfg = config.controllers.nn
     n, m = _dims(config)
-    layout = nn_layout(n, cfg, m)
-    sl = layout.slices()
-    t, q = run.t, run.q
-    dq = run.dq
-    dq_seen = run.dq_hat  # the velocity the controller saw (the true one under ideal sensing)
-    f = model.functions
-    lam, lam_i = np.asarray(cfg.lam), np.asarray(cfg.lam_i)
+    sl = _layout(config).slices()
+    t, q, dq_seen = run.t, run.q, run.dq_hat
+    lam, lam_i = np.asarray(cfg.lam)[:m], np.asarray(cfg.lam_i)[:m]
     _, v_d, a_d = circle(t[:, None], scenario.circle)
-    xdot_d = np.hstack([v_d, np.zeros_like(v_d)])
-    xddot_d = np.hstack([a_d, np.zeros_like(a_d)])
-    J = batch(f["J"], q)
-    e = run.e
+    xdot_d = np.hstack([v_d, np.zeros_like(v_d)])[:, :m]
+    xddot_d = np.hstack([a_d, np.zeros_like(a_d)])[:, :m]
+    J = batch(model.functions["J"], q)[:, :m]
+    e = run.e[:, :m]
     e_dot = xdot_d - np.einsum("nij,nj->ni", J, dq_seen)
     eint = run.s_log[:, sl["eint"]]
     r = e_dot + lam * e + lam_i * eint
-    xdot_r = xdot_d + lam * e + lam_i * eint
-    xddot_r = xddot_d + lam * e_dot + lam_i * e
-    W_hat, V_hat = unpack_weights(run.s_log, layout)
-    truth = network_targets(model, q, dq)
-    regress = {"M": xddot_r, "B": xdot_r}
-    eta = np.zeros_like(r)
-    xi = np.zeros_like(r)
-    z_tilde_sq = np.zeros(len(t))
-    lyap_w = np.zeros(len(t))
-    for idx, net in enumerate(NETWORKS):
-        z = network_input(net, q, dq_seen)
-        pre_hat = np.einsum("nlk,nl->nk", V_hat[net], z)
-        sig_hat = sigmoid(pre_hat)
-        y_hat = np.einsum("nkm,nk->nm", W_hat[net], sig_hat)
-        Wt = ideal.W[net][None] - W_hat[net]
-        Vt = ideal.V[net][None] - V_hat[net]
-        xi_y = (np.einsum("nkm,nk->nm", Wt, sig_hat)
-                + np.einsum("nkm,nk->nm", W_hat[net], sig_hat * (1 - sig_hat) * np.einsum("nlk,nl->nk", Vt, z)))
-        err_y = truth[net] - y_hat
-        if net in regress:
-            a = regress[net]
-            eta += np.einsum("nij,nj->ni", err_y.reshape(len(t), 6, 6).transpose(0, 2, 1), a)
-            xi += np.einsum("nij,nj->ni", xi_y.reshape(len(t), 6, 6).transpose(0, 2, 1), a)
-        else:
-            eta += err_y
-            xi += xi_y
-        w2, v2 = np.sum(Wt**2, axis=(1, 2)), np.sum(Vt**2, axis=(1, 2))
-        z_tilde_sq += w2 + v2
-        lyap_w += 0.5 * (w2 / cfg.F[idx] + v2 / cfg.G[idx])
-    Mx = batch(f["Mx"], q)
-    V = 0.5 * np.einsum("ni,nij,nj->n", r, Mx, r) + lyap_w
+    return r, xdot_d + lam * e + lam_i * eint, xddot_d + lam * e_dot + lam_i * e
+
+
+def plant_parameters(model, config) -> np.ndarray:
+    """π_plant (the plant's dynamic parameters, with any payload)."""
+    from ospnn.symbolic.parameters import plant_dynamic_parameters
+
+    return np.asarray(plant_dynamic_parameters(model.description, config), dtype=float)
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """The logged NN run's quantities that every fit shares (:func:`run_context`)."""
+
+    t: np.ndarray
+    r: np.ndarray
+    terms: StateTerms
+    Mx: np.ndarray
+    r_norm_logged: np.ndarray
+
+
+def run_context(model, config, scenario, run) -> RunContext:
+    """Everything along a run (``log_state=True``) that the fits do not change: r, the estimates,
+    η from the true model at π_plant, Mx at π_plant."""
+    if run.s_log is None:
+        raise ValueError("the run must be simulated with log_state=True")
+    pi = plant_parameters(model, config)
+    r, xdot_r, xddot_r = _run_tracking(model, config, scenario, run)
+    W_hat, V_hat = unpack_weights(run.s_log, _layout(config))
+    truth = network_targets(model, run.q, run.dq, pi)
+    terms = state_terms(config, run.q, run.dq_hat, truth, xdot_r, xddot_r, W_hat, V_hat)
+    P = np.broadcast_to(pi, (len(run.q), len(pi)))
+    Mx = batch(model.functions["Mx_p"], run.q, P)
+    from ospnn.symbolic.problem import diag_index
+
+    return RunContext(t=run.t, r=r, terms=terms, Mx=Mx, r_norm_logged=run.diag[:, diag_index("r")])
+
+
+def run_signals(model, config, scenario, run, ideal: IdealWeights,
+                context: RunContext | None = None) -> dict[str, np.ndarray]:
+    """Time series along a logged NN run (``log_state=True``), each of length N.
+
+    Returns ``t``, ``r`` (N, m), ``r_norm``, ``r_norm_logged`` (the controller's own ‖r‖),
+    ``Z_tilde_norm``, ``eta_norm``, ``xi_norm``, ``w_norm`` and ``V`` (47, frozen layers'
+    terms left out).
+    """
+    ctx = context or run_context(model, config, scenario, run)
+    inv_F, inv_G = inverse_gains(config)
+    we = whole_error(ctx.terms, ideal, inv_F, inv_G)
+    V = 0.5 * np.einsum("ni,nij,nj->n", ctx.r, ctx.Mx, ctx.r) + we["lyap_weights"]
     return {
-        "t": t, "r": r, "r_norm": np.linalg.norm(r, axis=1), "r_norm_logged": run.diag[:, -1],
-        "Z_tilde_norm": np.sqrt(z_tilde_sq), "eta_norm": np.linalg.norm(eta, axis=1),
-        "xi_norm": np.linalg.norm(xi, axis=1), "w_norm": np.linalg.norm(eta - xi, axis=1), "V": V,
+        "t": ctx.t, "r": ctx.r, "r_norm": np.linalg.norm(ctx.r, axis=1), "r_norm_logged": ctx.r_norm_logged,
+        "Z_tilde_norm": we["Z_tilde_norm"], "eta_norm": np.linalg.norm(ctx.terms.eta, axis=1),
+        "xi_norm": np.linalg.norm(we["xi"], axis=1), "w_norm": np.linalg.norm(we["w"], axis=1), "V": V,
     }
 
 
 def _fraction(mask: np.ndarray) -> float | None:
+    """Mean of a boolean mask; None over an empty set (never NaN)."""
     return float(np.mean(mask)) if mask.size else None
+
+
+def default_transient(config) -> float:
+    return float(config.trajectory.ramp_time + config.trajectory.period)
 
 
 def check_bounds(config, signals: dict, ZM: float, transient: float | None = None) -> dict:
@@ -243,7 +494,7 @@ def check_bounds(config, signals: dict, ZM: float, transient: float | None = Non
     """
     cfg = config.controllers.nn
     if transient is None:
-        transient = config.trajectory.ramp_time + config.trajectory.period
+        transient = default_transient(config)
     t = signals["t"]
     wM = float(np.max(signals["w_norm"]))
     Kv_m, kappa = float(min(cfg.kv)), float(cfg.kappa)
@@ -254,6 +505,7 @@ def check_bounds(config, signals: dict, ZM: float, transient: float | None = Non
     Vdot = np.gradient(signals["V"], t)
     outside = ~(r_in & z_in)
     outside[0] = outside[-1] = False  # one-sided differences at the ends
+    max_r = float(signals["r_norm"][post].max()) if post.any() else None
     return {
         "ZM": float(ZM), "wM": wM, "wM_post_transient": float(np.max(signals["w_norm"][post])) if post.any() else None,
         "Kv_m": Kv_m, "kappa": kappa, "br": br, "bZ": bZ,
@@ -263,8 +515,303 @@ def check_bounds(config, signals: dict, ZM: float, transient: float | None = Non
         "fraction_Vdot_negative_outside": _fraction(Vdot[outside] < 0),
         "samples_outside": int(outside.sum()),
         "fraction_Vdot_negative_all": _fraction(Vdot[1:-1] < 0),
-        "max_r_norm_post_transient": float(signals["r_norm"][post].max()) if post.any() else None,
+        "max_r_norm_post_transient": max_r,
+        "br_over_max_r": br / max_r if max_r else None,
         "max_Z_tilde_norm": float(signals["Z_tilde_norm"].max()),
         "max_eta_norm": float(signals["eta_norm"].max()),
         "r_consistency": float(np.max(np.abs(signals["r_norm"] - signals["r_norm_logged"]))),
     }
+
+
+def fit_record(ideal: IdealWeights, wM: float, Kv_m: float, kappa: float) -> dict:
+    """A fit's small record: ``first_layer``, ``ridge``, ``ZM``, ``wM``, ``br``, ``bZ``, ``max_relative_rms``."""
+    br, bZ = ultimate_bounds(wM, ideal.ZM, Kv_m, kappa)
+    return {"first_layer": ideal.first_layer, "ridge": ideal.ridge, "ZM": ideal.ZM, "wM": float(wM),
+            "br": br, "bZ": bZ, "max_relative_rms": max(r["relative_rms"] for r in ideal.residuals.values())}
+
+
+def evaluate_family(config, family: list[IdealWeights], context: RunContext) -> list[dict]:
+    """:func:`fit_record` of every fit, wM along the run of ``context``."""
+    cfg = config.controllers.nn
+    Kv_m, kappa = float(min(cfg.kv)), float(cfg.kappa)
+    return [fit_record(f, float(np.max(np.linalg.norm(whole_error(context.terms, f, norms=False)["w"], axis=1))),
+                       Kv_m, kappa) for f in family]
+
+
+# ----------------------------------------------------------------------------- exact V̇ of (47)
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """CasADi Functions of the continuous-time NN closed loop (see the module docstring).
+
+    ``rate(q, dq, t, s) -> (ddq, sdot)``: the plant's q̈ and the controller state's rate;
+    ``lyapunov(q, dq, t, s, Z) -> (V, Vdot, Vdot_r, Vdot_Z, r, xdot_r, xddot_r)``: V (47) for
+    the ideal weights Z (a controller state vector, its ∫e part unused), its exact time
+    derivative along ``rate`` and the two parts of it, d/dt ½rᵀMx r and d/dt of the weight
+    terms; ``tracking(q, dq, t) -> (e, e_dot)``.
+    """
+
+    rate: object
+    lyapunov: object
+    tracking: object
+    layout: object
+    lam: np.ndarray
+    lam_i: np.ndarray
+
+
+def closed_loop(model, scenario, config) -> ClosedLoop:
+    """Build :class:`ClosedLoop` for ``config`` (the NN controller's generated expression, the
+    plant at π_plant with the configuration's friction)."""
+    import casadi as ca
+
+    from ospnn.codegen import controllers as ctl
+    from ospnn.codegen.parameters import LoopStructure
+    from ospnn.symbolic.friction import friction_expression, friction_values
+    from ospnn.symbolic.parameters import model_dynamic_parameters
+
+    cfg = config.controllers.nn
+    n, m = _dims(config)
+    if model.nv != n or model.task_dim != m:
+        raise ValueError(f"closed loop: the model has {model.nv} joints and {model.task_dim} task rows, the "
+                         f"configuration {n} and {m}")
+    layout = _layout(config)
+    sl = layout.slices()
+    ns = sl["size"]
+    ctrl = ctl.controller_function(model, LoopStructure.of(config, "nn"))
+    pi_plant = plant_parameters(model, config)
+    values = ctl.controller_values("nn", config, scenario.circle,
+                                   np.asarray(model_dynamic_parameters(model.description, config), dtype=float))
+    values["dt"] = 1.0  # s_next − s is then the rate itself (no division by the control period)
+    p = ca.DM(ctrl.layout.pack(values))
+    f = model.functions
+    q, dq, t = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("t")
+    s, Z = ca.SX.sym("s", ns), ca.SX.sym("Z", ns)
+    tau, s_next, _ = ctrl.function(q, dq, t, s, p)
+    sdot = s_next - s
+    tau_f = friction_expression(dq, friction_values(model.description.friction, config.friction))
+    ddq = f["aba_p"](q, dq, tau - tau_f, ca.DM(pi_plant))
+    p_d, v_d, a_d = circle(t, scenario.circle, ca)
+    e = f["pose_error"](q, p_d, ca.DM(scenario.circle.R_des))[:m]
+    J = f["J"](q)[:m, :]
+    xdot_d = ca.vertcat(v_d, ca.DM.zeros(3))[:m]
+    xddot_d = ca.vertcat(a_d, ca.DM.zeros(3))[:m]
+    e_dot = xdot_d - J @ dq
+    lam, lam_i = np.asarray(cfg.lam, dtype=float)[:m], np.asarray(cfg.lam_i, dtype=float)[:m]
+    eint = s[sl["eint"]]
+    r = e_dot + lam * e + lam_i * eint
+    xdot_r = xdot_d + lam * e + lam_i * eint
+    xddot_r = xddot_d + lam * e_dot + lam_i * e
+    V_r = 0.5 * ca.dot(r, f["Mx_p"](q, ca.DM(pi_plant)) @ r)
+    inv_F, inv_G = inverse_gains(config)
+    V_Z = 0
+    for idx, net in enumerate(NETWORKS):
+        for part, inv in ((f"W_{net}", inv_F[idx]), (f"V_{net}", inv_G[idx])):
+            if inv > 0:
+                d = Z[sl[part]] - s[sl[part]]
+                V_Z += 0.5 * inv * ca.dot(d, d)
+    X = ca.vertcat(q, dq, t, s)
+    Xdot = ca.vertcat(dq, ddq, 1, sdot)
+    Vdot_r = ca.jtimes(V_r, X, Xdot)
+    Vdot_Z = ca.jtimes(V_Z, s, sdot) if not isinstance(V_Z, int) else ca.SX(0)
+    lyap = ca.Function("lyapunov", [q, dq, t, s, Z], [V_r + V_Z, Vdot_r + Vdot_Z, Vdot_r, Vdot_Z, r, xdot_r, xddot_r],
+                       ["q", "dq", "t", "s", "Z"], ["V", "Vdot", "Vdot_r", "Vdot_Z", "r", "xdot_r", "xddot_r"])
+    rate = ca.Function("rate", [q, dq, t, s], [ddq, sdot], ["q", "dq", "t", "s"], ["ddq", "sdot"])
+    tracking = ca.Function("tracking", [q, dq, t], [e, e_dot], ["q", "dq", "t"], ["e", "e_dot"])
+    return ClosedLoop(rate=rate, lyapunov=lyap, tracking=tracking, layout=layout, lam=lam, lam_i=lam_i)
+
+
+def _columns(function, *args, outputs: int | None = None) -> list[np.ndarray]:
+    """``function`` at N points (args (N, n_i), scalars broadcast) as arrays (N, rows) per output."""
+    arrays = [np.atleast_2d(np.asarray(a, dtype=float)) for a in args]
+    count = max(len(a) for a in arrays)
+    arrays = [np.broadcast_to(a, (count, a.shape[1])) for a in arrays]
+    out = function.map(count)(*[ca_dm(a.T) for a in arrays])
+    out = out if isinstance(out, (list, tuple)) else [out]
+    return [np.array(o, dtype=float).T for o in out[: outputs or len(out)]]
+
+
+def ca_dm(a):
+    import casadi as ca
+
+    return ca.DM(np.ascontiguousarray(a))
+
+
+def lyapunov_at(loop: ClosedLoop, q, dq, t, s, Z) -> dict[str, np.ndarray]:
+    """V, V̇ (exact), its parts and r, ẋr, ẍr at N states (q, dq (N, n); t (N,); s (N, ns)) for the
+    ideal weights Z (ns,)."""
+    names = ("V", "Vdot", "Vdot_r", "Vdot_Z", "r", "xdot_r", "xddot_r")
+    out = _columns(loop.lyapunov, q, dq, np.asarray(t, dtype=float).reshape(-1, 1), s, np.asarray(Z)[None, :])
+    return {k: (v[:, 0] if v.shape[1] == 1 and k.startswith("V") else v) for k, v in zip(names, out)}
+
+
+def construct_states(loop: ClosedLoop, config, region, Z: np.ndarray, s0: np.ndarray, run_states: np.ndarray,
+                     br: float, bZ: float, r_low: float, count: int, seed: int, t_span: tuple[float, float]) -> dict:
+    """Seeded states outside the bound set: (q, q̇) from ``region``, t uniform in ``t_span``.
+
+    Even indices: ‖r‖ = c br (c uniform in :data:`OUTSIDE_SCALE`), r's direction uniform, the
+    weights a logged controller state of ``run_states`` (N, ns); odd: ‖Z̃‖ = c bZ̃ along a
+    uniform direction of the adapting layers (frozen layers at their initial weights ``s0``),
+    ‖r‖ log-uniform in [``r_low``, br]. r is set through ∫e. Returns ``q``, ``dq``, ``t``, ``s``,
+    ``kind`` ("r" or "Z") and ``scale`` (c).
+    """
+    rng = np.random.default_rng([seed, 47])
+    layout = loop.layout
+    sl = layout.slices()
+    q, dq, _ = region.sample(count, seed)
+    t = rng.uniform(t_span[0], t_span[1], count)
+    e, e_dot = _columns(loop.tracking, q, dq, t.reshape(-1, 1))
+    m = e.shape[1]
+    adapt = np.zeros(sl["size"], dtype=bool)
+    cfg = config.controllers.nn
+    for idx, net in enumerate(NETWORKS):
+        adapt[sl[f"W_{net}"]] = cfg.F[idx] > 0
+        adapt[sl[f"V_{net}"]] = cfg.G[idx] > 0
+    weights = np.zeros(sl["size"], dtype=bool)
+    weights[sl["eint"].stop:] = True
+    fixed_err2 = float(np.sum(((Z - s0)[weights & ~adapt]) ** 2))
+    s = np.zeros((count, sl["size"]))
+    kind = np.where(np.arange(count) % 2 == 0, "r", "Z")
+    scale = rng.uniform(*OUTSIDE_SCALE, count)
+    lo_r, hi_r = math.log(max(min(r_low, br), 1e-300)), math.log(max(br, 1e-300))
+    r_target = np.where(kind == "r", scale * br, np.exp(rng.uniform(lo_r, hi_r, count)))
+    u = rng.normal(size=(count, m))
+    r = r_target[:, None] * u / np.linalg.norm(u, axis=1, keepdims=True)
+    picks = rng.integers(0, len(run_states), count)
+    for i in range(count):
+        if kind[i] == "r":
+            s[i] = run_states[picks[i]]
+        else:
+            d = rng.normal(size=sl["size"]) * adapt
+            a = math.sqrt(max((scale[i] * bZ) ** 2 - fixed_err2, 0.0)) / max(np.linalg.norm(d), 1e-300)
+            s[i] = np.where(adapt, Z - a * d, s0)
+    s[:, sl["eint"]] = (r - e_dot - loop.lam * e) / loop.lam_i
+    return {"q": q, "dq": dq, "t": t, "s": s, "kind": kind, "scale": scale}
+
+
+def check_constructed(model, scenario, config, loop: ClosedLoop | None, region, ideal: IdealWeights, bounds: dict,
+                      run, count: int = DEFAULT_CONSTRUCTED, seed: int = 0) -> dict:
+    """V̇ exactly at ``count`` constructed states outside the bound set of ``bounds``
+    (:func:`check_bounds`'s record for ``ideal``): the record of the check.
+
+    Keys: ``count``, ``count_r_outside``, ``count_Z_outside``, ``fraction_Vdot_negative`` (None
+    when no state is outside), the same per kind and for the states where ‖w‖ ≤ wM held
+    (``fraction_w_within_wM``), ``fraction_within_55`` (V̇ ≤ the right-hand side of (55)),
+    ``worst_Vdot`` and ``worst`` (that state: kind, scale, t, q, dq, ‖r‖, ‖Z̃‖, ‖w‖, V, V̇ and its
+    two parts), and ``what`` (what is computed, in words). ``loop`` (:func:`closed_loop`) may be
+    None when ``count`` is 0.
+    """
+    layout = _layout(config)
+    sl = layout.slices()
+    cfg = config.controllers.nn
+    n, m = _dims(config)
+    br, bZ, wM, ZM = bounds["br"], bounds["bZ"], bounds["wM"], bounds["ZM"]
+    Kv_m, kappa = bounds["Kv_m"], bounds["kappa"]
+    Z = pack_weights(ideal.W, ideal.V, layout)
+    s0 = nn_initial_state(n, cfg, m)
+    r_low = min(bounds.get("max_r_norm_post_transient") or br, br) / 10
+    transient = bounds["transient_s"]
+    t_end = float(run.t[-1])
+    t_span = (min(transient, t_end), t_end) if t_end > 0 else (0.0, 0.0)
+    what = ("V_dot is the exact time derivative of V (47) (CasADi forward-mode AD) along the continuous-time "
+            "closed loop: plant qdd = aba(q, dq, tau - tau_f(dq); pi_plant), tau and the weight laws (38)-(45) "
+            "with e-modification from the generated NN controller, ideal sensing; no ZOH, Euler weights, torque "
+            "limit or sensor model. States: (q, dq) sampled in the region, t along the run, r set through the "
+            "error integral, Z~ scaled to 1.1-3 x bZ (or r to 1.1-3 x br, weights from the run)")
+    if count <= 0 or not (math.isfinite(br) and math.isfinite(bZ)):
+        return {"count": 0, "count_outside": 0, "count_r_outside": 0, "count_Z_outside": 0,
+                **{k: None for k in ("fraction_Vdot_negative", "fraction_Vdot_negative_r_outside",
+                                     "fraction_Vdot_negative_Z_outside", "fraction_w_within_wM",
+                                     "fraction_Vdot_negative_where_w_within_wM", "fraction_within_55",
+                                     "worst_Vdot", "worst", "max_w_norm")},
+                "scale_range": list(OUTSIDE_SCALE), "seed": int(seed), "what": what}
+    built = construct_states(loop, config, region, Z, s0, run.s_log, br, bZ, r_low, count, seed, t_span)
+    ly = lyapunov_at(loop, built["q"], built["dq"], built["t"], built["s"], Z)
+    # ‖w‖ and ‖Z̃‖ at the states (the controller sees the true q̇ here)
+    W_hat, V_hat = unpack_weights(built["s"], layout)
+    truth = network_targets(model, built["q"], built["dq"], plant_parameters(model, config))
+    terms = state_terms(config, built["q"], built["dq"], truth, ly["xdot_r"], ly["xddot_r"], W_hat, V_hat)
+    we = whole_error(terms, ideal)
+    r_norm = np.linalg.norm(ly["r"], axis=1)
+    zt = we["Z_tilde_norm"]
+    w_norm = np.linalg.norm(we["w"], axis=1)
+    outside = (r_norm > br) | (zt > bZ)
+    neg = ly["Vdot"] < 0
+    rhs55 = -r_norm * (Kv_m * r_norm - wM + kappa * (zt - ZM / 2) ** 2 - kappa * ZM**2 / 4)
+    w_ok = w_norm <= wM
+    kinds = built["kind"]
+    rec = {
+        "count": int(count), "count_outside": int(outside.sum()),
+        "count_r_outside": int((outside & (kinds == "r")).sum()),
+        "count_Z_outside": int((outside & (kinds == "Z")).sum()),
+        "fraction_Vdot_negative": _fraction(neg[outside]),
+        "fraction_Vdot_negative_r_outside": _fraction(neg[outside & (kinds == "r")]),
+        "fraction_Vdot_negative_Z_outside": _fraction(neg[outside & (kinds == "Z")]),
+        "fraction_w_within_wM": _fraction(w_ok[outside]),
+        "fraction_Vdot_negative_where_w_within_wM": _fraction(neg[outside & w_ok]),
+        "fraction_within_55": _fraction((ly["Vdot"] <= rhs55)[outside]),
+        "worst_Vdot": None, "worst": None,
+        "max_w_norm": float(w_norm[outside].max()) if outside.any() else None,
+        "scale_range": list(OUTSIDE_SCALE), "seed": int(seed),
+        "what": what,
+    }
+    if outside.any():
+        k = int(np.flatnonzero(outside)[np.argmax(ly["Vdot"][outside])])
+        rec["worst_Vdot"] = float(ly["Vdot"][k])
+        rec["worst"] = {
+            "kind": str(kinds[k]), "scale": float(built["scale"][k]), "t": float(built["t"][k]),
+            "q": built["q"][k].tolist(), "dq": built["dq"][k].tolist(), "r_norm": float(r_norm[k]),
+            "Z_tilde_norm": float(zt[k]), "w_norm": float(w_norm[k]), "V": float(ly["V"][k]),
+            "Vdot": float(ly["Vdot"][k]), "Vdot_r": float(ly["Vdot_r"][k]), "Vdot_Z": float(ly["Vdot_Z"][k]),
+            "rhs_55": float(rhs55[k]),
+        }
+    return rec
+
+
+# ----------------------------------------------------------------------------- the whole analysis
+
+
+def analyse(model, scenario, config, region, run, q_fit: np.ndarray, dq_fit: np.ndarray, ridge: float = 0.0,
+            ridges=DEFAULT_RIDGES, constructed: int = DEFAULT_CONSTRUCTED, seed: int = 0,
+            transient: float | None = None) -> tuple[dict, dict, IdealWeights]:
+    """The Lyapunov analysis of one logged NN run: ``(record, signals, chosen fit)``.
+
+    The record is :func:`check_bounds`'s for the fit with the smallest br over the family, with
+    ``fit`` (that fit's record), ``plain_fit`` (seeded V0 with ``ridge``), ``tightest_bZ_fit``,
+    ``family`` (every fit's record), ``constructed_states`` (:func:`check_constructed`),
+    ``fit_residuals`` of the chosen fit and the descriptions.
+    """
+    fi = config.controllers.nn.friction_input
+    cfg = config.controllers.nn
+    pi = plant_parameters(model, config)
+    z_fit = {net: network_input(net, q_fit, dq_fit, fi) for net in NETWORKS}
+    targets = network_targets(model, q_fit, dq_fit, pi)
+    learned = unpack_weights(run.s_log[-1], _layout(config))[1] if run.s_log is not None else None
+    choices = first_layer_choices(config, z_fit, learned)
+    ridges = tuple(ridges) if ridge in ridges else (*ridges, float(ridge))
+    family = fit_family(choices, z_fit, targets, ridges)
+    ctx = run_context(model, config, scenario, run)
+    records = evaluate_family(config, family, ctx)
+    best = int(np.argmin([r["br"] for r in records]))
+    best_bZ = int(np.argmin([r["bZ"] for r in records]))
+    plain = next(i for i, f in enumerate(family) if f.first_layer == PLAIN_FIRST_LAYER and f.ridge == ridge)
+    chosen = family[best]
+    signals = run_signals(model, config, scenario, run, chosen, ctx)
+    lyap = check_bounds(config, signals, chosen.ZM, transient)
+    loop = closed_loop(model, scenario, config) if constructed > 0 else None
+    lyap["constructed_states"] = check_constructed(model, scenario, config, loop, region, chosen, lyap, run,
+                                                   constructed, seed)
+    frozen = frozen_layers(config)
+    lyap.update({
+        "fit": records[best], "plain_fit": records[plain], "tightest_bZ_fit": records[best_bZ],
+        "family": records, "family_size": len(records),
+        "first_layer": (f"{chosen.first_layer}: fixed, not trained (the tightest br of {len(records)} fits: first "
+                        f"layers {', '.join(choices)} x relative ridges {', '.join(f'{x:g}' for x in ridges)})"),
+        "second_layer": "linear least squares" + (f" with relative ridge {chosen.ridge:g}" if chosen.ridge else ""),
+        "fit_residuals": chosen.residuals, "ridge": chosen.ridge, "friction_input": fi,
+        "frozen_layers": frozen,
+        "theorem_hypotheses": ("F, G > 0 hold" if not frozen else
+                               f"a zero adaptation gain ({', '.join(frozen)}): frozen terms left out of V; (55)-(57) "
+                               "are not guaranteed"),
+    })
+    return lyap, signals, chosen

@@ -6,8 +6,9 @@ linear analyses, the verdict and failures), each keeping its check's whole recor
 ``to_dict()`` is the JSON structure of ``ospnn verify --json``::
 
     {"region": {...}, "properties": {"P1": {...}, "P2": {...}, "P3": {...}, "P4": {...}},
-     "lyapunov": {"ZM", "wM", "Kv_m", "kappa", "br", "bZ", "fraction_r_within_br",
-                  "fraction_Z_within_bZ", "fraction_Vdot_negative_outside", ...},
+     "lyapunov": {"ZM", "wM", "Kv_m", "kappa", "br", "bZ", "br_over_max_r", "fraction_r_within_br",
+                  "fraction_Z_within_bZ", "fraction_Vdot_negative_outside", "fit", "plain_fit",
+                  "tightest_bZ_fit", "family": [...], "constructed_states": {...}, ...},
      "linear": {"filtered_error", "id_loop", "kv_limits", ...}, "holds": bool, "failures": [...]}
 
 :func:`format_verify` renders it as a table, :func:`write_plots` draws ‖r(t)‖ against br,
@@ -339,61 +340,208 @@ class FitResidual:
     """Rank of the regression matrix."""
 
 
+@dataclass(frozen=True)
+class FitSummary:
+    """One ideal-weight fit of the family and its bounds (estimates: wM from one run)."""
+
+    first_layer: str
+    """The fixed first layer: ``"seeded V0"``, ``"V0 x 0.5"``, ``"draw 1"``, ``"normalised draw"``,
+    ``"learned V(T)"``, ... (:func:`ospnn.analysis.lyapunov.first_layer_choices`)."""
+    ridge: float
+    """Relative ridge of the second layer's least squares (dimensionless; 0: plain, minimum-norm)."""
+    ZM: float
+    """‖Z‖ of the fit (dimensionless)."""
+    wM: float
+    """Largest ‖w‖ along the run with this fit (N, N m mixed)."""
+    br: float
+    """b_r (56) (m/s, rad/s mixed)."""
+    bZ: float
+    """b_Z̃ (57) (dimensionless)."""
+    max_relative_rms: float
+    """The worst network's RMS residual / RMS target over the fit samples (dimensionless)."""
+
+    _KEYS: ClassVar[tuple[str, ...]] = ("first_layer", "ridge", "ZM", "wM", "br", "bZ", "max_relative_rms")
+
+    @classmethod
+    def from_record(cls, r: Mapping) -> FitSummary:
+        _require(r, cls._KEYS, "lyapunov fit")
+        return cls(**{k: r[k] for k in cls._KEYS})
+
+    def to_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self._KEYS}
+
+    def describe(self) -> str:
+        return f"first layer {self.first_layer}, relative ridge {self.ridge:g}"
+
+
+@dataclass(frozen=True)
+class ConstructedState:
+    """The constructed state with the largest V̇."""
+
+    kind: str
+    """``"r"`` (‖r‖ put outside b_r) or ``"Z"`` (‖Z̃‖ put outside b_Z̃)."""
+    scale: float
+    """‖r‖ / b_r or ‖Z̃‖ / b_Z̃ it was constructed at (dimensionless)."""
+    t: float
+    """Time (s)."""
+    q: tuple[float, ...]
+    """Joint positions (rad)."""
+    dq: tuple[float, ...]
+    """Joint velocities (rad/s)."""
+    r_norm: float
+    """‖r‖ (m/s, rad/s mixed)."""
+    Z_tilde_norm: float
+    """‖Z̃‖ (dimensionless)."""
+    w_norm: float
+    """‖w‖ there (N, N m mixed), against the run's w_M."""
+    V: float
+    """V (47) there."""
+    Vdot: float
+    """Exact V̇ (1/s times V's units)."""
+    Vdot_r: float
+    """Its part d/dt ½ rᵀMx r."""
+    Vdot_Z: float
+    """Its part d/dt of the weight terms."""
+    rhs_55: float
+    """The right-hand side of (55) there, with w_M."""
+
+    @classmethod
+    def from_record(cls, r: Mapping) -> ConstructedState:
+        keys = [f.name for f in dataclasses.fields(cls)]
+        _require(r, tuple(keys), "lyapunov constructed state")
+        return cls(**{k: _frozen(r[k]) for k in keys})
+
+    def to_dict(self) -> dict:
+        return {f.name: _listed(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+
+@dataclass(frozen=True)
+class ConstructedStateCheck:
+    """V̇ of (47) evaluated exactly at constructed states outside the bound set (see
+    :func:`ospnn.analysis.lyapunov.check_constructed` for what is computed). Fractions are
+    None over an empty set."""
+
+    count: int
+    """States constructed."""
+    count_outside: int
+    """Of them, outside the set {‖r‖ ≤ b_r and ‖Z̃‖ ≤ b_Z̃}: all by construction, except ‖Z̃‖ states
+    whose layers are all frozen (they keep their initial weights; the statistics skip them)."""
+    count_r_outside: int
+    """Constructed with ‖r‖ > b_r."""
+    count_Z_outside: int
+    """Constructed with ‖Z̃‖ > b_Z̃."""
+    fraction_Vdot_negative: float | None
+    """Fraction of the outside states with V̇ < 0 (the theorem claims 1)."""
+    fraction_Vdot_negative_r_outside: float | None
+    """The same, over the ‖r‖ > b_r states."""
+    fraction_Vdot_negative_Z_outside: float | None
+    """The same, over the ‖Z̃‖ > b_Z̃ states."""
+    fraction_w_within_wM: float | None
+    """Fraction of the outside states where ‖w‖ ≤ w_M, the theorem's assumption, held."""
+    fraction_Vdot_negative_where_w_within_wM: float | None
+    """Fraction with V̇ < 0 among those."""
+    fraction_within_55: float | None
+    """Fraction with V̇ ≤ the right-hand side of (55) (with w_M)."""
+    worst_Vdot: float | None
+    """The largest V̇ over the outside states."""
+    worst: ConstructedState | None
+    """Where it is attained."""
+
+    _SCALARS: ClassVar[tuple[str, ...]] = (
+        "count", "count_outside", "count_r_outside", "count_Z_outside", "fraction_Vdot_negative",
+        "fraction_Vdot_negative_r_outside", "fraction_Vdot_negative_Z_outside", "fraction_w_within_wM",
+        "fraction_Vdot_negative_where_w_within_wM", "fraction_within_55", "worst_Vdot")
+
+    @classmethod
+    def from_record(cls, r: Mapping) -> ConstructedStateCheck:
+        _require(r, (*cls._SCALARS, "worst"), "lyapunov constructed states")
+        return cls(**{k: r[k] for k in cls._SCALARS},
+                   worst=ConstructedState.from_record(r["worst"]) if r["worst"] is not None else None)
+
+    def to_dict(self) -> dict:
+        return {**{k: getattr(self, k) for k in self._SCALARS},
+                "worst": self.worst.to_dict() if self.worst is not None else None}
+
+
 @dataclass(frozen=True, kw_only=True)
 class LyapunovFigures:
-    """The ultimate bounds (55)-(57) and how often the run respects them (estimates, not certified)."""
+    """The ultimate bounds (55)-(57) for the tightest of a family of ideal-weight fits, how often
+    the run respects them, and V̇ at constructed states outside them (estimates, not certified;
+    see :mod:`ospnn.analysis.lyapunov`). r, Z̃ and the bounds are in the paper's mixed units."""
 
     ZM: float
-    """Bound on the ideal weights ‖Z‖ ≤ Z_M (dimensionless), from the fit."""
+    """Bound on the ideal weights ‖Z‖ ≤ Z_M (dimensionless), of the chosen (tightest b_r) fit."""
     wM: float
-    """Bound on the whole error ‖w‖ ≤ w_M (37), the largest along the run."""
+    """Bound on the whole error ‖w‖ ≤ w_M (37), the largest along the run (N, N m mixed)."""
     Kv_m: float
-    """Smallest eigenvalue of the NN controller's Kv (1/s)."""
+    """Smallest eigenvalue of the NN controller's Kv (N s/m or N m s/rad: mixed)."""
     kappa: float
-    """e-modification gain κ."""
+    """e-modification gain κ (dimensionless)."""
     br: float
-    """b_r = (w_M + κ Z_M²/4) / Kv,m (56) (m/s, rad/s mixed)."""
+    """b_r = (w_M + κ Z_M²/4) / Kv,m (56) (m/s, rad/s mixed), of the chosen fit."""
     bZ: float
-    """b_Z̃ = sqrt(w_M/κ + Z_M²/4) + Z_M/2 (57) (dimensionless)."""
+    """b_Z̃ = sqrt(w_M/κ + Z_M²/4) + Z_M/2 (57) (dimensionless), of the chosen fit."""
     transient_s: float
-    """Seconds excluded from the r and Z̃ fractions."""
+    """Seconds excluded from the r and Z̃ fractions (s)."""
     fraction_r_within_br: float | None
     """Fraction of the post-transient samples with ‖r‖ ≤ b_r (None: no such samples)."""
     fraction_Z_within_bZ: float | None
     """The same for ‖Z̃‖ ≤ b_Z̃."""
     fraction_Vdot_negative_outside: float | None
-    """Fraction of the samples outside the bound set with dV/dt < 0."""
+    """Fraction of the run's samples outside the bound set with dV/dt < 0 (central differences
+    of the logged V; None when no sample is outside)."""
     fraction_Vdot_negative_all: float | None
-    """Fraction of all samples with dV/dt < 0."""
+    """Fraction of all run samples with dV/dt < 0."""
     samples_outside: int
-    """Samples outside the bound set."""
+    """Run samples outside the bound set."""
     max_r_norm_post_transient: float | None
-    """Largest ‖r‖ after the transient."""
+    """Largest ‖r‖ after the transient (m/s, rad/s mixed)."""
+    br_over_max_r: float | None
+    """b_r / the largest post-transient ‖r‖ (dimensionless): how conservative b_r is (None
+    without post-transient samples)."""
     max_Z_tilde_norm: float
-    """Largest ‖Z̃‖ along the run."""
+    """Largest ‖Z̃‖ along the run (dimensionless)."""
     fraction_run_in_region: float
     """Fraction of the run's samples inside the verification region."""
     fit_residuals: Mapping[str, FitResidual]
-    """Per network (M, B, g, f)."""
+    """Per network (M, B, g, f), of the chosen fit."""
+    fit: FitSummary
+    """The chosen fit: the family's smallest b_r."""
+    plain_fit: FitSummary
+    """The plain fit: the controller's seeded V0, second layer at the requested ridge (0 by default)."""
+    tightest_bZ_fit: FitSummary
+    """The family's smallest b_Z̃ (often the same fit)."""
+    family: tuple[FitSummary, ...]
+    """Every fit tried: each first layer with each ridge."""
+    constructed: ConstructedStateCheck
+    """V̇ at constructed states outside the bound (JSON key ``constructed_states``)."""
     detail: Mapping[str, Any]
-    """The whole record (the fit's description, the run's status, the assumption)."""
+    """The whole record (the fits' descriptions, the run's status, the assumptions)."""
 
     _KEYS: ClassVar[tuple[str, ...]] = (
         "ZM", "wM", "Kv_m", "kappa", "br", "bZ", "transient_s", "fraction_r_within_br", "fraction_Z_within_bZ",
         "fraction_Vdot_negative_outside", "fraction_Vdot_negative_all", "samples_outside",
-        "max_r_norm_post_transient", "max_Z_tilde_norm", "fraction_run_in_region")
+        "max_r_norm_post_transient", "br_over_max_r", "max_Z_tilde_norm", "fraction_run_in_region")
+    _FITS: ClassVar[tuple[str, ...]] = ("fit", "plain_fit", "tightest_bZ_fit")
 
     @classmethod
     def from_record(cls, r: Mapping) -> LyapunovFigures:
-        _require(r, (*cls._KEYS, "fit_residuals"), "lyapunov")
+        _require(r, (*cls._KEYS, *cls._FITS, "fit_residuals", "family", "constructed_states"), "lyapunov")
         fits = {n: FitResidual(v["relative_rms"], v["max_abs"], v["rank"]) for n, v in r["fit_residuals"].items()}
-        return cls(**{k: r[k] for k in cls._KEYS}, fit_residuals=fits, detail=r)
+        return cls(**{k: r[k] for k in cls._KEYS}, fit_residuals=fits,
+                   **{k: FitSummary.from_record(r[k]) for k in cls._FITS},
+                   family=tuple(FitSummary.from_record(f) for f in r["family"]),
+                   constructed=ConstructedStateCheck.from_record(r["constructed_states"]), detail=r)
 
     def to_dict(self) -> dict:
         fits = {n: _merged(self.detail["fit_residuals"].get(n, {}),
                            {"relative_rms": f.relative_rms, "max_abs": f.max_abs, "rank": f.rank})
                 for n, f in self.fit_residuals.items()}
-        return _merged(self.detail, {**{k: getattr(self, k) for k in self._KEYS}, "fit_residuals": fits})
+        out = _merged(self.detail, {**{k: getattr(self, k) for k in self._KEYS}, "fit_residuals": fits})
+        out.update({k: getattr(self, k).to_dict() for k in self._FITS})
+        out["family"] = [f.to_dict() for f in self.family]
+        out["constructed_states"] = _merged(self.detail.get("constructed_states", {}), self.constructed.to_dict())
+        return out
 
 
 @dataclass(frozen=True)
@@ -560,7 +708,7 @@ class LyapunovSignals:
     r_norm: np.ndarray
     """‖r‖ (m/s, rad/s mixed)."""
     Z_tilde_norm: np.ndarray
-    """‖Z̃‖ = ‖Z − Ẑ‖ with the fitted ideal weights (dimensionless)."""
+    """‖Z̃‖ = ‖Z − Ẑ‖ with the chosen (tightest b_r) fit's ideal weights (dimensionless)."""
     w_norm: np.ndarray
     """‖w‖ = ‖η − ξ‖ (37)."""
     V: np.ndarray
@@ -615,7 +763,7 @@ def verdict(properties: Mapping[str, PropertyCheck]) -> tuple[bool, tuple[str, .
 def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMPLES, seed: int = 0,
                starts: int = DEFAULT_STARTS, fit_samples: int | None = None, ridge: float = 0.0,
                model=None, scenario=None, run=None, linear_grid: dict | None = None,
-               keep_signals: bool = False) -> VerifyResult:
+               keep_signals: bool = False, constructed: int = lyapunov.DEFAULT_CONSTRUCTED) -> VerifyResult:
     """Verify P1-P4 on ``region``, estimate and check the Lyapunov bounds, run the linear analyses.
 
     Parameters
@@ -629,13 +777,17 @@ def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMP
     starts : int
         IPOPT starts per extreme (0: sampling only).
     ridge : float
-        Relative ridge weight of the ideal-weight fit (0: plain least squares).
+        Relative ridge weight of the plain fit (the seeded V0; 0: plain least squares). The
+        reported bounds are the tightest of the fit family
+        (:func:`ospnn.analysis.lyapunov.analyse`), which includes the plain fit.
     model, scenario, run : optional
         Reuse a loaded model, scenario and an NN run simulated with ``log_state=True``.
     linear_grid : dict, optional
         ``{"rates": [...], "cutoffs_hz": [...]}`` for the Kv-limit curves.
     keep_signals : bool
         Also keep the time series (:class:`LyapunovSignals`, not in the JSON), for plots.
+    constructed : int
+        States constructed outside the Lyapunov bound where V̇ is evaluated exactly (0: none).
 
     Returns
     -------
@@ -662,24 +814,23 @@ def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMP
     }
     props["P4"]["singularity_growth"] = properties.gravity_growth(model, scenario.q0)
 
-    # --- Lyapunov bounds (estimates: see ospnn.analysis.lyapunov)
+    # --- Lyapunov bounds over a family of fits, and V̇ at constructed states (see ospnn.analysis.lyapunov)
     if fit_samples and fit_samples != samples:
         qf, dqf, _ = reg.sample(fit_samples, seed + 1)
     else:
         qf, dqf = q, dq
-    ideal = lyapunov.fit_ideal_weights(model, config, qf, dqf, ridge=ridge)
     if run is None:
         run = simulate(model, scenario, config, "nn", log_state=True)
-    signals = lyapunov.run_signals(model, config, scenario, run, ideal)
-    lyap = lyapunov.check_bounds(config, signals, ideal.ZM)
+    lyap, signals, _ = lyapunov.analyse(model, scenario, config, reg, run, qf, dqf, ridge=ridge,
+                                        constructed=constructed, seed=seed + 2)
     lyap.update({
-        "first_layer": "fixed at the controller's seeded V0 (not trained)",
-        "second_layer": "linear least squares" + (f" with relative ridge {ridge:g}" if ridge else ""),
-        "fit_residuals": ideal.residuals, "fit_samples": int(len(qf)), "ridge": ridge,
+        "fit_samples": int(len(qf)),
         "run_status": run.status, "run_duration_s": float(run.t[-1]),
         "fraction_run_in_region": float(np.mean(reg.contains(run.q, run.dq))),
-        "assumption": ("ZM and wM are estimates from one fit and one simulated run, not certified bounds; "
-                       "wM = max ||eta - xi|| along the whole run with the fitted ideal weights"),
+        "assumption": ("ZM and wM are estimates from one fit family and one simulated run, not certified bounds; "
+                       "wM = max ||eta - xi|| along the whole run with the fitted ideal weights; the reported fit "
+                       "is the family's smallest br; V_dot at the constructed states is exact for the "
+                       "continuous-time closed loop"),
     })
 
     # --- linear analyses
@@ -758,15 +909,7 @@ def format_verify(result: VerifyResult) -> str:
         w(f"{'':<17}{label}: ||gx|| {s[0].gx_norm:.4g} -> {s[-1].gx_norm:.4g}, MM {s[0].MM:.4g} -> "
           f"{s[-1].MM:.4g} for distance {s[0].distance:g} -> {s[-1].distance:g} rad\n")
     w("\nLyapunov bounds (estimates, not certified)\n")
-    res = ", ".join(f"{k} {v.relative_rms:.3g}" for k, v in ly.fit_residuals.items())
-    w(f"  ZM = {ly.ZM:.5g} (fit relative residuals: {res}), wM = {ly.wM:.5g}, "
-      f"Kv,m = {ly.Kv_m:g}, kappa = {ly.kappa:g}\n")
-    w(f"  br = {ly.br:.5g} (max ||r|| after {ly.transient_s:g} s: {_num(ly.max_r_norm_post_transient)}), "
-      f"bZ = {ly.bZ:.5g} (max ||Z~||: {ly.max_Z_tilde_norm:.5g})\n")
-    w(f"  fraction of time ||r|| <= br: {_num(ly.fraction_r_within_br)}, ||Z~|| <= bZ: "
-      f"{_num(ly.fraction_Z_within_bZ)}, dV/dt < 0 outside the set: {_num(ly.fraction_Vdot_negative_outside)} "
-      f"({ly.samples_outside} samples outside; dV/dt < 0 overall {_num(ly.fraction_Vdot_negative_all)})\n")
-    w(f"  run in region: {_num(ly.fraction_run_in_region)} of the time\n")
+    w(_lyapunov_text(ly))
     w("\nLinear analyses\n")
     for fe in li.filtered_error:
         w(f"  e/r = s/(s^2 + {fe.lam:g} s + {fe.lam_i:g}): poles {_poles(fe.poles)}, centre "
@@ -789,6 +932,35 @@ def format_verify(result: VerifyResult) -> str:
     w("\nverdict: " + ("every property holds on the region" if result.holds else
                        "FAILED: " + "; ".join(result.failures)) + "\n")
     return out.getvalue()
+
+
+def _lyapunov_text(ly: LyapunovFigures) -> str:
+    """The Lyapunov lines of :func:`format_verify`."""
+    res = ", ".join(f"{k} {v.relative_rms:.3g}" for k, v in ly.fit_residuals.items())
+    pf, zf, c = ly.plain_fit, ly.tightest_bZ_fit, ly.constructed
+    lines = [
+        f"  tightest br of {len(ly.family)} fits: {ly.fit.describe()} (relative residuals: {res})",
+        f"  ZM = {ly.ZM:.5g}, wM = {ly.wM:.5g}, Kv,m = {ly.Kv_m:g}, kappa = {ly.kappa:g}: br = {ly.br:.5g}, "
+        f"bZ = {ly.bZ:.5g}",
+        f"  plain fit ({pf.describe()}): ZM = {pf.ZM:.5g}, wM = {pf.wM:.5g}, br = {pf.br:.5g}, bZ = {pf.bZ:.5g}; "
+        f"smallest bZ {zf.bZ:.5g} ({zf.describe()})",
+        f"  br / max ||r|| after {ly.transient_s:g} s = {_num(ly.br_over_max_r)} (max ||r|| "
+        f"{_num(ly.max_r_norm_post_transient)}); max ||Z~|| = {ly.max_Z_tilde_norm:.5g}",
+        f"  run: fraction of time ||r|| <= br: {_num(ly.fraction_r_within_br)}, ||Z~|| <= bZ: "
+        f"{_num(ly.fraction_Z_within_bZ)}, dV/dt < 0 outside the set: {_num(ly.fraction_Vdot_negative_outside)} "
+        f"({ly.samples_outside} samples outside; dV/dt < 0 overall {_num(ly.fraction_Vdot_negative_all)}); "
+        f"in region {_num(ly.fraction_run_in_region)} of the time",
+        f"  constructed states outside the bound, exact V_dot: {c.count_outside} ({c.count_r_outside} with "
+        f"||r|| > br, {c.count_Z_outside} with ||Z~|| > bZ): V_dot < 0 in {_num(c.fraction_Vdot_negative)} "
+        f"(r: {_num(c.fraction_Vdot_negative_r_outside)}, Z~: {_num(c.fraction_Vdot_negative_Z_outside)}); "
+        f"(55) holds in {_num(c.fraction_within_55)}; ||w|| <= wM in {_num(c.fraction_w_within_wM)} "
+        f"(V_dot < 0 in {_num(c.fraction_Vdot_negative_where_w_within_wM)} of those)",
+    ]
+    if c.worst is not None:
+        b = c.worst
+        lines.append(f"  worst V_dot = {b.Vdot:.5g} (V = {b.V:.5g}; {b.kind} outside x {b.scale:.3g}, t = {b.t:.4g} s, "
+                     f"||r|| = {b.r_norm:.4g}, ||Z~|| = {b.Z_tilde_norm:.4g}, ||w|| = {b.w_norm:.4g})")
+    return "".join(line + "\n" for line in lines)
 
 
 def _poles(poles) -> str:

@@ -40,7 +40,7 @@ from ospnn.core.config import Config, ConfigError, NNConfig
 from ospnn.symbolic.description import FrictionParameters
 from ospnn.symbolic.friction import FrictionSymbols, friction_expression
 from ospnn.symbolic.model import SymbolicModel
-from ospnn.symbolic.problem import N_DIAG, NETWORKS, nn_initial_state, nn_layout
+from ospnn.symbolic.problem import N_DIAG, NETWORKS, network_inputs, nn_initial_state, nn_layout
 from ospnn.symbolic.trajectory import Circle, SymbolicCircle, circle
 
 CONTROLLER_KINDS = ("id", "pdg", "nn", "zero")
@@ -177,8 +177,10 @@ def controller_layout(model: SymbolicModel, structure: LoopStructure) -> Paramet
     m = model.task_dim
     if kind in ("id", "pdg"):
         unit_p, unit_v = ("1/s^2", "1/s") if kind == "id" else ("N/m, N m/rad", "N s/m, N m s/rad")
+        integral = (vector("ki", m, "N/(m s), N m/(rad s)", "integral gain per operational axis"),
+                    scalar("dt", "s", "control period: the Euler step of ∫e")) if kind == "pdg" else ()
         entries = (vector("kp", m, unit_p, "stiffness per operational axis"),
-                   vector("kv", m, unit_v, "damping per operational axis"),
+                   vector("kv", m, unit_v, "damping per operational axis"), *integral,
                    vector("pi_model", dynamic_parameter_count(model), "kg, kg m, kg m^2",
                           "the model's dynamic parameters"),
                    *traj, *posture_entries(model))
@@ -220,14 +222,16 @@ def _inverse_dynamics(model: SymbolicModel, structure: LoopStructure, layout: Pa
 
 
 def _pd_gravity(model: SymbolicModel, structure: LoopStructure, layout: ParameterLayout) -> ca.Function:
-    """PD in the operational space plus the model's joint gravity: τ = Jᵀ(Kp e + Kv ė) + g(q; π_model)."""
-    q, dq, t, s = _symbols(model, 1)
+    """PD (PID with ki > 0) in the operational space plus the model's joint gravity:
+    τ = Jᵀ(Kp e + Kv ė + Ki ∫e) + g(q; π_model); the state s is ∫e (m), Euler-integrated."""
+    q, dq, t, s = _symbols(model, model.task_dim)
     p, v = layout.symbols()
     k = _tracking(model, q, dq, t, _symbolic_circle(v, structure.ramped))
-    tau = k["J"].T @ (v["kp"] * k["e"] + v["kv"] * k["e_dot"]) + model.functions["g_p"](q, v["pi_model"])
+    F = v["kp"] * k["e"] + v["kv"] * k["e_dot"] + v["ki"] * s
+    tau = k["J"].T @ F + model.functions["g_p"](q, v["pi_model"])
     if redundant(model):  # + Nᵀ τ₀, the dynamically consistent projector of the model
         tau += model.functions["N_T_p"](q, v["pi_model"]) @ _posture_torque(q, dq, v)
-    return _function(q, dq, t, s, p, tau, s, ca.SX.zeros(N_DIAG))
+    return _function(q, dq, t, s, p, tau, s + v["dt"] * k["e"], ca.SX.zeros(N_DIAG))
 
 
 def _sigmoid(x):
@@ -241,7 +245,7 @@ def _nn_adaptive(model: SymbolicModel, structure: LoopStructure, layout: Paramet
     space controller needs to measure x and ẋ), the trajectory and its own weights.
     """
     n, m_task = model.nv, model.task_dim
-    nl = nn_layout(n, NNConfig(hidden=structure.hidden), m_task)
+    nl = nn_layout(n, NNConfig(hidden=structure.hidden, friction_input=structure.friction_input), m_task)
     sl = nl.slices()
     q, dq, t, s = _symbols(model, sl["size"])
     p, v = layout.symbols()
@@ -253,8 +257,9 @@ def _nn_adaptive(model: SymbolicModel, structure: LoopStructure, layout: Paramet
     xdot_r = k["xdot_d"] + lam * e + lam_i * eint
     xddot_r = k["xddot_d"] + lam * e_dot + lam_i * e
     r_norm = ca.sqrt(ca.sumsqr(r) + 1e-30)  # smooth at r = 0, equal to ‖r‖ to 1e-15
-    one = ca.DM.ones(1)
-    z = {"M": ca.vertcat(one, q), "B": ca.vertcat(one, q, dq), "g": ca.vertcat(one, q), "f": ca.vertcat(one, dq)}
+    signals = {"q": q, "dq": dq}
+    z = {net: ca.vertcat(ca.DM.ones(1), *(signals[x] for x in names))
+         for net, names in network_inputs(structure.friction_input).items()}
     # what each network multiplies: M̂x ẍr, B̂x ẋr, ĝx, f̂x
     regressor = {"M": ca.vec(r @ xddot_r.T), "B": ca.vec(r @ xdot_r.T), "g": r, "f": r}
 
@@ -313,8 +318,9 @@ def controller_values(controller: str, config: Config, traj: Circle, pi_model) -
         return {"kp": _task_gains(c.id.kp, m), "kv": _task_gains(c.id.kv, m), "pi_model": pi_model,
                 **trajectory_values(traj), **posture}
     if controller == "pdg":
-        return {"kp": _task_gains(c.pdg.kp, m), "kv": _task_gains(c.pdg.kv, m),
-                "pi_model": pi_model, **trajectory_values(traj), **posture}
+        return {"kp": _task_gains(c.pdg.kp, m), "kv": _task_gains(c.pdg.kv, m), "ki": _task_gains(c.pdg.ki, m),
+                "dt": 1.0 / config.simulation.control_rate, "pi_model": pi_model, **trajectory_values(traj),
+                **posture}
     if controller == "nn":
         nn = c.nn
         return {"kv": _task_gains(nn.kv, m), "lam": _task_gains(nn.lam, m),
@@ -327,9 +333,11 @@ def controller_values(controller: str, config: Config, traj: Circle, pi_model) -
 
 def controller_initial_state(controller: str, n: int, config: Config) -> np.ndarray:
     """s0: the NN's zero integral and seeded weights (:func:`~ospnn.symbolic.problem.nn_initial_state`);
-    one unused zero for the controllers without state."""
+    PD + gravity's zero integral ∫e (m); one unused zero for the controllers without state."""
     m = _config_dims(config)[1]
-    return nn_initial_state(n, config.controllers.nn, m) if controller == "nn" else np.zeros(1)
+    if controller == "nn":
+        return nn_initial_state(n, config.controllers.nn, m)
+    return np.zeros(m) if controller == "pdg" else np.zeros(1)
 
 
 # ----------------------------------------------------------------------------- plant and observation

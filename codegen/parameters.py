@@ -9,7 +9,7 @@ STRUCTURE (compile time; a change generates and compiles another loop):
 * the robot's kinematic structure and end-effector frame (the URDF's joints and placements;
   ``fk``, ``J``, ``J̇`` and the pose error are built from them);
 * the controller kind (``id``, ``pdg``, ``nn``, ``zero``) and, for ``nn``, the hidden sizes
-  of the four networks;
+  of the four networks and the friction network's input (``friction_input``);
 * the estimator kind (``ideal``, ``diff-lpf``, ``kalman``, ``model-observer``) and, for
   ``diff-lpf``, the Butterworth order;
 * the form of the friction model: enabled or not, and the sign as ``tanh`` (smoothing
@@ -219,7 +219,8 @@ class LoopStructure:
     """What fixes a loop's generated C, for a given robot (see the module docstring).
 
     Fields that do not apply to the chosen kinds take their neutral value (``lpf_order`` 0
-    unless the estimator is ``diff-lpf``, ``hidden`` empty unless the controller is ``nn``),
+    unless the estimator is ``diff-lpf``, ``hidden`` and ``friction_input`` empty unless the
+    controller is ``nn``),
     so two configurations that generate the same C have equal structures.
     """
 
@@ -227,6 +228,8 @@ class LoopStructure:
     estimator: str
     lpf_order: int
     hidden: tuple[int, ...]
+    friction_input: str
+    """The NN's friction-network input (``position-velocity`` or ``velocity``); empty unless ``nn``."""
     friction: bool
     """Friction in the plant."""
     exact_sign: bool
@@ -245,6 +248,7 @@ class LoopStructure:
             estimator=sensing.estimator,
             lpf_order=sensing.lpf_order if sensing.estimator == "diff-lpf" else 0,
             hidden=tuple(config.controllers.nn.hidden) if controller == "nn" else (),
+            friction_input=config.controllers.nn.friction_input if controller == "nn" else "",
             friction=friction.enabled,
             exact_sign=friction.enabled and friction.sign_smoothing_velocity == 0,
             ramped=config.trajectory.ramp_time != 0,
@@ -252,5 +256,5 @@ class LoopStructure:
 
     def to_dict(self) -> dict:
         return {"controller": self.controller, "estimator": self.estimator, "lpf_order": self.lpf_order,
-                "hidden": list(self.hidden), "friction": self.friction, "exact_sign": self.exact_sign,
+                "hidden": list(self.hidden), "friction_input": self.friction_input, "friction": self.friction, "exact_sign": self.exact_sign,
                 "ramped": self.ramped}

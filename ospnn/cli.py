@@ -1,6 +1,7 @@
 """The ``ospnn`` command line, the only place arguments are parsed.
 
-Commands: ``model``, ``simulate``, ``bench``, ``verify``, ``report``, ``sweep``, ``native``, ``cache``
+Commands: ``model``, ``simulate``, ``bench``, ``verify``, ``report``, ``sweep``, ``study``, ``native``,
+``cache``
 (``ospnn <command> --help``); also ``python -m ospnn``.
 
 Exit status: 0 on success; 1 when a run diverged or a checked property fails (a result, printed
@@ -229,6 +230,61 @@ def _cmd_sweep(args) -> int:
     return 0 if result.all_completed else 1
 
 
+def _cmd_study(args) -> int:
+    from ospnn.core.cache import write_atomic
+    from ospnn.core.config import load_config
+    from ospnn.sim.studies import STUDIES, StudyError, run_studies, study_spec
+    from ospnn.sim.sweep import SweepError, plan_sweep, write_plots
+
+    if args.name == "list":
+        for name in STUDIES:
+            spec = study_spec(name)
+            plan = plan_sweep(spec)
+            size = f", size {spec.size}" if spec.size is not None else ""
+            print(f"{name:15s} {spec.study.get('title', '')}: {len(plan.runs)} runs{size}")
+        print(f"{'claims':15s} every study, the Lyapunov analysis and the claims table")
+        return 0
+    if args.name not in (*STUDIES, "all", "claims"):
+        raise StudyError(f"unknown study {args.name!r} (known: {', '.join(STUDIES)}, all, claims, list)")
+    if args.scheduler and args.workers is not None:
+        raise SweepError(f"--workers {args.workers} applies to the local cluster; the cluster at "
+                         f"--scheduler {args.scheduler} has its own workers")
+    if args.size is not None and args.size < 1:
+        raise StudyError(f"--size {args.size}: must be at least 1")
+    config = load_config(args.config)
+    out = output_folder(args.out, "--out")
+    _require_six_joints(config)
+    names = (args.name,) if args.name in STUDIES else STUDIES
+    if args.name in STUDIES and args.size is not None and study_spec(args.name).size is None:
+        raise StudyError(f"--size {args.size}: study {args.name} has no size (it applies to "
+                         f"{', '.join(n for n in STUDIES if study_spec(n).size is not None)})")
+    results = run_studies(config, out, names, size=args.size, workers=args.workers, scheduler=args.scheduler)
+    incomplete = 0
+    for name, result in results.items():
+        figures = write_plots(result.frame, out / name)
+        summary = result.to_dict()
+        write_atomic(out / f"{name}.json", json.dumps(summary, indent=2) + "\n")
+        print(f"{name}: {result.completed} of {result.runs} runs completed; rows in {result.db}, "
+              f"summary {out / (name + '.json')}, {len(figures)} figures in {out / name}")
+        incomplete += result.runs - result.completed
+    if args.name == "claims":
+        from ospnn.analysis.claims import claim_figures, evaluate_claims, format_claims
+        from ospnn.analysis.verify import run_verify
+
+        lyapunov = run_verify(config).lyapunov
+        figures = claim_figures(None, results, lyapunov)
+        claims = evaluate_claims(figures)
+        print(format_claims(claims))
+        path = out / "claims.json"
+        write_atomic(path, json.dumps({"claims": [c.to_dict() for c in claims], "figures": figures}, indent=2) + "\n")
+        print(f"claims in {path}")
+        return 0 if all(c.holds is not False for c in claims) else 1
+    # a run that did not complete is a result of the study (recorded, plotted), not a failure
+    if incomplete:
+        print(f"note: {incomplete} runs did not complete (their status is in the database)", file=sys.stderr)
+    return 0
+
+
 def _cmd_native(args) -> int:
     from ospnn.symbolic import native
 
@@ -325,7 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run every (point, controller) of a sweep spec on a local Dask cluster "
                                    "(default: one worker process per core) or an existing one, recording one "
                                    "SQLite row per finished run. Exit 1 when some run did not complete.")
-    p.add_argument("spec", help="sweep spec (TOML), or a shipped example name (kappa, model-error)")
+    p.add_argument("spec", help="sweep spec (TOML), or a shipped example name (kappa, model-scale) or a study (ospnn study list)")
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes of the local cluster (default: one per core)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -334,6 +390,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="skip the runs already in the database")
     p.add_argument("--plot", default=None, metavar="DIR", help="write figures of the results into this folder")
     p.set_defaults(run=_cmd_sweep)
+
+    p = sub.add_parser("study", help="run a study of the comparison (payload, model error, matched gains, "
+                                     "ablation, seeds, friction input, real time) or the claims table",
+                       description="Run a shipped study (a sweep spec with a [study] table) on Dask, resuming "
+                                   "what --out already holds; 'all' runs every study, 'claims' every study and "
+                                   "the Lyapunov analysis, then prints the claims table (exit 1 when a claim "
+                                   "fails); 'list' lists them. Errors are in mm, SI elsewhere.")
+    p.add_argument("name", help="a study name, all, claims or list")
+    p.add_argument("--config", default=None, help="TOML configuration file or a shipped scenario name")
+    p.add_argument("--out", default="out/studies", help="folder of the databases, summaries and figures "
+                                                      "(default out/studies)")
+    p.add_argument("--size", type=int, default=None,
+                   help="draws or seeds of the studies that have a size (model-error, seeds, friction-input)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on the existing Dask cluster at this scheduler address (tcp://host:port)")
+    p.set_defaults(run=_cmd_study)
 
     p = sub.add_parser("native", help="build the native component now (otherwise built on first use)")
     p.set_defaults(run=_cmd_native)

@@ -25,7 +25,7 @@ from ospnn.sim.scenario import Scenario
 from ospnn.symbolic.description import FrictionParameters, RobotDescription
 from ospnn.symbolic.friction import friction_values, signed_level
 from ospnn.symbolic.parameters import model_dynamic_parameters, model_with_parameters, plant_dynamic_parameters
-from ospnn.symbolic.problem import N_DIAG, NETWORKS, nn_initial_state, nn_layout
+from ospnn.symbolic.problem import N_DIAG, NETWORKS, network_inputs, nn_initial_state, nn_layout
 
 
 def friction_numpy(dq: np.ndarray, p: FrictionParameters) -> np.ndarray:
@@ -134,19 +134,20 @@ def _controller(name: str, robot: _Robot, scenario: Scenario, config: Config):
 
         return ctrl, np.zeros(1)
     if name == "pdg":
-        kp, kv = np.array(cc.pdg.kp)[:m], np.array(cc.pdg.kv)[:m]
+        kp, kv, ki = np.array(cc.pdg.kp)[:m], np.array(cc.pdg.kv)[:m], np.array(cc.pdg.ki)[:m]
 
         def ctrl(q, dq, t, s):
             e, e_dot, _, _, _, J = tracking(q, dq, t)
-            tau = J.T @ (kp * e + kv * e_dot) + robot.gravity(q)
+            tau = J.T @ (kp * e + kv * e_dot + ki * s) + robot.gravity(q)
             if redundant:
                 tau = tau + robot.null_space_projector(q, J) @ posture(q, dq)
-            return tau, s, np.zeros(N_DIAG)
+            return tau, s + dt * e, np.zeros(N_DIAG)
 
-        return ctrl, np.zeros(1)
+        return ctrl, np.zeros(m)
     if name == "nn":
         cfg = cc.nn
         layout = nn_layout(n, cfg, m)
+        inputs = network_inputs(cfg.friction_input)
         sl = layout.slices()
         lam, lam_i, kv = np.array(cfg.lam)[:m], np.array(cfg.lam_i)[:m], np.array(cfg.kv)[:m]
 
@@ -157,7 +158,8 @@ def _controller(name: str, robot: _Robot, scenario: Scenario, config: Config):
             xdot_r = xdot_d + lam * e + lam_i * eint
             xddot_r = xddot_d + lam * e_dot + lam_i * e
             r_norm = np.sqrt(r @ r + 1e-30)
-            z = {"M": np.r_[1.0, q], "B": np.r_[1.0, q, dq], "g": np.r_[1.0, q], "f": np.r_[1.0, dq]}
+            signals = {"q": q, "dq": dq}
+            z = {net: np.concatenate([[1.0], *(signals[x] for x in names)]) for net, names in inputs.items()}
             reg = {"M": np.outer(r, xddot_r).ravel(order="F"), "B": np.outer(r, xdot_r).ravel(order="F"), "g": r, "f": r}
             F = kv * r
             ds = [e]

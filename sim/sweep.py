@@ -20,7 +20,18 @@ the axes::
     low = 0.0
     high = 2.0
 
-The points are the grid's product, each combined with the same ``samples`` joint draws
+    [[axis]]                             # an integer grid axis by count: 0, 1, ..., 49
+    key = "controllers.nn.seed"
+    count = 50
+    start = 0                            # optional (default 0)
+
+    [variants.matched]                   # named variants: a grid axis "variant" (the first),
+    only = ["pdg"]                       # each a configuration overlay, optionally for some
+    [variants.matched.controllers.pdg]   # controllers only (``only``; default all) and over a
+    kp = [15000.0, 15000.0, 15000.0, 250.0, 250.0, 250.0]   # shipped scenario (``scenario``)
+
+The points are the variants (in spec order, slowest) times the grid's product, each combined
+with the same ``samples`` joint draws
 (``numpy.random.default_rng(seed)``; each random axis in spec order draws its ``samples``
 values). Every (point, controller) is a run; its ``run_key`` hashes the resolved configuration
 and the controller, so a run is recognised whatever spec or order produced it.
@@ -88,6 +99,7 @@ STRUCTURAL_KEYS: Mapping[str, str] = {
     "sensing.estimator": "the velocity estimator kind",
     "sensing.lpf_order": "the Butterworth order of diff-lpf",
     "controllers.nn.hidden": "the NN's hidden sizes",
+    "controllers.nn.friction_input": "the friction network's input",
     "friction.enabled": "the friction model on or off",
 }
 """Keys whose every value is another generated loop (:class:`LoopStructure` and the robot);
@@ -123,8 +135,10 @@ STATUS_ERROR = "error"
 STATUS_WORKER_DIED = "worker died"
 """The run killed every worker process that ran it (e.g. a crash in native code)."""
 
-_SPEC_KEYS = ("name", "base", "controllers", "axis", "samples", "seed")
-_AXIS_KEYS = ("key", "values", "distribution", "low", "high", "mean", "std")
+_SPEC_KEYS = ("name", "base", "controllers", "axis", "samples", "seed", "variants", "study")
+_AXIS_KEYS = ("key", "values", "count", "start", "distribution", "low", "high", "mean", "std")
+VARIANT = "variant"
+"""The axis (and database column) of a spec's named variants."""
 _FIXED_BEFORE = ("run_key", "controller")
 _FIXED_AFTER = ("status", "diverged", "detail", *METRIC_COLUMNS, "wall_s", "config_digest")
 _DB_FORMAT = "ospnn-sweep-1"
@@ -234,6 +248,28 @@ class GridAxis:
 
 
 @dataclass(frozen=True)
+class CountAxis(GridAxis):
+    """An integer grid axis given by its size: ``start, start + 1, ..., start + count - 1``
+    (a study's seeds); :meth:`SweepSpec.resized` changes ``count``."""
+
+    start: int = 0
+
+    def resized(self, count: int) -> CountAxis:
+        return CountAxis(self.key, tuple(range(self.start, self.start + count)), self.kind, self.start)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A named configuration overlay of a spec (one value of the ``variant`` axis)."""
+
+    name: str
+    changes: Mapping
+    """The nested overlay, as a TOML table gives it (validated on the base)."""
+    controllers: tuple[str, ...]
+    """The controllers run under this variant (the spec's, or its ``only``)."""
+
+
+@dataclass(frozen=True)
 class RandomAxis:
     """A random axis: ``samples`` draws, joint with the other random axes."""
 
@@ -272,12 +308,33 @@ class SweepSpec:
     """Where the spec came from (its file), for messages."""
     folder: Path | None = None
     """The spec file's folder (the default database goes there); None for a shipped spec."""
+    variants: tuple[Variant, ...] = ()
+    """Named variants (the ``variant`` axis, first in :attr:`axis_order`); empty: none."""
+    study: Mapping = field(default_factory=dict)
+    """The ``[study]`` table of a shipped study (title, question), free text."""
 
     @property
     def kinds(self) -> dict[str, str]:
         """Axis key -> kind, in spec order."""
         kinds = {a.key: a.kind for a in (*self.grid, *self.random)}
+        if self.variants:
+            kinds[VARIANT] = "text"
         return {k: kinds[k] for k in self.axis_order}
+
+    @property
+    def size(self) -> int | None:
+        """The spec's size: its ``samples`` when it has random axes, else the count of its
+        count axes (the first); None when it has neither."""
+        counts = [len(a.values) for a in self.grid if isinstance(a, CountAxis)]
+        return self.samples if self.random else (counts[0] if counts else None)
+
+    def resized(self, size: int) -> SweepSpec:
+        """This spec with ``size`` joint draws of the random axes and ``size`` values on every
+        count axis (the other axes unchanged)."""
+        if size < 1:
+            raise SweepSpecError(f"{self.source}: size must be at least 1, got {size}")
+        grid = tuple(a.resized(size) if isinstance(a, CountAxis) else a for a in self.grid)
+        return dataclasses.replace(self, grid=grid, samples=size if self.random else self.samples)
 
     @property
     def random_keys(self) -> tuple[str, ...]:
@@ -288,20 +345,27 @@ class SweepSpec:
         slowest), each with every joint draw of the random axes."""
         rng = np.random.default_rng(self.seed)
         draws = [axis.draw(rng, self.samples) for axis in self.random]
-        grid = itertools.product(*(a.values for a in self.grid))
         out = []
-        for combo in grid:
-            fixed = dict(zip((a.key for a in self.grid), combo))
-            for s in range(self.samples if self.random else 1):
-                point = dict(fixed)
-                point.update({a.key: float(d[s]) for a, d in zip(self.random, draws)})
-                out.append({k: point[k] for k in self.axis_order})
+        for variant in self.variants or (None,):
+            for combo in itertools.product(*(a.values for a in self.grid)):
+                fixed = dict(zip((a.key for a in self.grid), combo))
+                if variant is not None:
+                    fixed[VARIANT] = variant.name
+                for s in range(self.samples if self.random else 1):
+                    point = dict(fixed)
+                    point.update({a.key: float(d[s]) for a, d in zip(self.random, draws)})
+                    out.append({k: point[k] for k in self.axis_order})
         return out
+
+    def variant(self, name: str | None) -> Variant | None:
+        """The variant called ``name`` (None without variants)."""
+        return next((v for v in self.variants if v.name == name), None)
 
     def digest(self) -> str:
         return content_key("ospnn-sweep-spec", self.base.to_dict(), self.controllers,
                            [(a.key, list(a.values)) for a in self.grid],
-                           [(a.key, a.distribution, a.a, a.b) for a in self.random], self.samples, self.seed)
+                           [(a.key, a.distribution, a.a, a.b) for a in self.random], self.samples, self.seed,
+                           [(v.name, v.changes, list(v.controllers)) for v in self.variants])
 
 
 def shipped_specs() -> list[str]:
@@ -429,6 +493,13 @@ def spec_from_dict(data: Mapping, source: str = "spec", *, folder: Path | None =
         order.append(axis.key)
         (grid if isinstance(axis, GridAxis) else random).append(axis)
 
+    variants = _variants(data.get("variants"), source, base, tuple(controllers))
+    if variants:
+        order.insert(0, VARIANT)
+    study = data.get("study", {})
+    if not isinstance(study, Mapping) or not all(isinstance(v, str) for v in study.values()):
+        raise SweepSpecError(f"{source}: [study] must be a table of text (title, question), got {study!r}")
+
     samples = _integer(data, "samples", source, None, 1)
     seed = _integer(data, "seed", source, 0, 0)
     if random and samples is None:
@@ -438,7 +509,44 @@ def spec_from_dict(data: Mapping, source: str = "spec", *, folder: Path | None =
         raise SweepSpecError(f"{source}: samples = {samples} but no axis has a distribution")
     return SweepSpec(name=spec_name, base=base, controllers=tuple(controllers), grid=tuple(grid),
                      random=tuple(random), axis_order=tuple(order), samples=samples or 1, seed=seed,
-                     source=source, folder=folder)
+                     source=source, folder=folder, variants=variants, study=dict(study))
+
+
+def _read_scenario(name: str) -> dict:
+    from ospnn.core.config import SCENARIOS_DIR
+
+    return tomllib.loads((SCENARIOS_DIR / f"{name}.toml").read_text(encoding="utf-8"))
+
+
+def _variants(table, source: str, base: Config, controllers: tuple[str, ...]) -> tuple[Variant, ...]:
+    if table is None:
+        return ()
+    if not isinstance(table, Mapping) or not table:
+        raise SweepSpecError(f"{source}: variants are [variants.<name>] tables, got variants = {table!r}")
+    out = []
+    for name, overlay in table.items():
+        where = f"{source}: variant '{name}'"
+        if not isinstance(overlay, Mapping):
+            raise SweepSpecError(f"{where} must be a table (a configuration overlay), got {overlay!r}")
+        changes = {k: v for k, v in overlay.items() if k not in ("only", "scenario")}
+        scenario = overlay.get("scenario")
+        if scenario is not None:  # a shipped scenario's values first, the variant's own over them
+            if scenario not in scenario_names():
+                raise SweepSpecError(f"{where}: scenario = {scenario!r} is not a shipped scenario "
+                                     f"({', '.join(scenario_names())})")
+            changes = _merge_into(_read_scenario(scenario), changes)
+        only = overlay.get("only", list(controllers))
+        if isinstance(only, str):
+            only = [only]
+        if not isinstance(only, list) or not only or any(c not in controllers for c in only):
+            raise SweepSpecError(f"{where}: only = {only!r} must name some of the spec's controllers "
+                                 f"({', '.join(controllers)})")
+        try:
+            base.updated(json.loads(json.dumps(changes)), where)
+        except ConfigError as exc:
+            raise SweepSpecError(str(exc)) from None
+        out.append(Variant(str(name), changes, tuple(c for c in controllers if c in only)))
+    return tuple(out)
 
 
 def _axis(table: Mapping, where: str, base: Config) -> GridAxis | RandomAxis:
@@ -449,6 +557,18 @@ def _axis(table: Mapping, where: str, base: Config) -> GridAxis | RandomAxis:
     kind = _check_key(key, where)
     where = f"{where} ('{key}')"
     has_values, has_dist = "values" in table, "distribution" in table
+    if "count" in table or "start" in table:
+        if has_values or has_dist:
+            raise SweepSpecError(f"{where}: give count = N (with an optional start), values = [...] or a "
+                                 "distribution, only one")
+        if kind != "integer":
+            raise SweepSpecError(f"{where}: count = N needs an integer key; '{key}' is {kind}")
+        count = _integer(table, "count", where, None, 1)
+        if count is None:
+            raise SweepSpecError(f"{where}: start needs count = N")
+        start = _integer(table, "start", where, 0, -(2**62))
+        _grid_axis(key, kind, sorted({start, start + count - 1}), where, base)  # the ends are valid values
+        return CountAxis(key, tuple(range(start, start + count)), kind, start)
     if has_values and has_dist:
         raise SweepSpecError(f"{where}: give values = [...] or a distribution, not both")
     if has_values:
@@ -572,7 +692,8 @@ class SweepPlan:
 
     def describe(self) -> str:
         s = self.spec
-        shape = " x ".join([*(f"{len(a.values)} ({a.key})" for a in s.grid),
+        shape = " x ".join([*([f"{len(s.variants)} variants"] if s.variants else []),
+                            *(f"{len(a.values)} ({a.key})" for a in s.grid),
                             *([f"{s.samples} draws ({', '.join(s.random_keys)})"] if s.random else [])]) or "1"
         lines = [f"sweep {s.name}: {plural(self.points, 'point')} [{shape}] x "
                  f"{plural(len(s.controllers), 'controller')} ({', '.join(s.controllers)}) = "
@@ -604,16 +725,18 @@ def plan_sweep(spec: SweepSpec) -> SweepPlan:
     runs, seen, structures = [], {}, set()
     points = spec.points()
     for index, values in enumerate(points):
-        changes: dict = {}
+        variant = spec.variant(values.get(VARIANT))
+        changes: dict = json.loads(json.dumps(variant.changes)) if variant is not None else {}
         for key, value in values.items():
-            _merge_into(changes, _nested(key, list(value) if isinstance(value, tuple) else value))
+            if key != VARIANT:
+                _merge_into(changes, _nested(key, list(value) if isinstance(value, tuple) else value))
         where = f"{spec.source}: point {index} ({', '.join(f'{k} = {v!r}' for k, v in values.items())})"
         config, invalid = None, ""
         try:
             config = config_from_dict(_merge_into(json.loads(json.dumps(base)), changes), where)
         except ConfigError as exc:
             invalid = str(exc)
-        for controller in spec.controllers:
+        for controller in (variant.controllers if variant is not None else spec.controllers):
             if config is not None:
                 key = run_key(config, controller)
                 structures.add(_structure(config, controller))

@@ -64,15 +64,29 @@ class NNLayout:
         return out
 
 
+NETWORK_INPUTS = {"M": ("q",), "B": ("q", "dq"), "g": ("q",)}
+"""What each network sees after the leading 1 (the friction network: :func:`network_inputs`)."""
+
+
+def network_inputs(friction_input: str) -> dict[str, tuple[str, ...]]:
+    """``{net: ("q", ...)}``: z_M = [1, q], z_B = [1, q, q̇], z_g = [1, q], and z_f = [1, q, q̇]
+    for ``friction_input = "position-velocity"`` (the paper's fx(q, q̇)) or [1, q̇] for
+    ``"velocity"``."""
+    if friction_input not in ("position-velocity", "velocity"):
+        raise ValueError(f"unknown friction_input {friction_input!r} (known: position-velocity, velocity)")
+    return {**NETWORK_INPUTS, "f": ("q", "dq") if friction_input == "position-velocity" else ("dq",)}
+
+
 def nn_layout(n: int, cfg: NNConfig, m: int = 6) -> NNLayout:
     """The layout for ``n`` joints and an ``m``-D task (6: pose, 3: position; m <= n): inputs
-    z_M = [1, q], z_B = [1, q, q̇], z_g = [1, q], z_f = [1, q̇] (sized by n); outputs in the task
-    space, M̂x, B̂x m x m and ĝx, f̂x m-vectors."""
+    by :func:`network_inputs` (each 1 + n per q or q̇ it holds); outputs in the task space,
+    M̂x, B̂x m x m and ĝx, f̂x m-vectors."""
     if not 1 <= m <= n:
         raise ValueError(f"NN layout: task dimension m = {m} must be between 1 and the joints n = {n}")
+    inputs = network_inputs(cfg.friction_input)
     return NNLayout(
         hidden=tuple(cfg.hidden),
-        inputs=(1 + n, 1 + 2 * n, 1 + n, 1 + n),
+        inputs=tuple(1 + n * len(inputs[net]) for net in NETWORKS),
         outputs=(m * m, m * m, m, m),
     )
 

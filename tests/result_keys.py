@@ -263,6 +263,20 @@ VERIFY_JSON = frozenset({  # ospnn verify --json (default region)
     "region.half_width", "region.max_condition_J", "region.min_abs_q5", "region.min_singular_value_J",
     "region.min_singular_value_J_at", "region.name", "region.note", "region.q_lower", "region.q_upper",
     "region.samples_for_J", "samples", "seed",
+    # issue 12: the Lyapunov bounds over a family of fits, and V_dot at constructed states outside them
+    "lyapunov.br_over_max_r", "lyapunov.family_size", "lyapunov.friction_input", "lyapunov.frozen_layers",
+    "lyapunov.theorem_hypotheses", "lyapunov.family",
+    *(f"lyapunov.{fit}" for fit in ("fit", "plain_fit", "tightest_bZ_fit")),
+    *(f"lyapunov.{fit}.{k}" for fit in ("fit", "plain_fit", "tightest_bZ_fit", "family[]")
+      for k in ("first_layer", "ridge", "ZM", "wM", "br", "bZ", "max_relative_rms")),
+    "lyapunov.constructed_states", *(f"lyapunov.constructed_states.{k}" for k in (
+        "count", "count_outside", "count_r_outside", "count_Z_outside", "fraction_Vdot_negative",
+        "fraction_Vdot_negative_r_outside", "fraction_Vdot_negative_Z_outside", "fraction_w_within_wM",
+        "fraction_Vdot_negative_where_w_within_wM", "fraction_within_55", "max_w_norm", "scale_range", "seed",
+        "what", "worst_Vdot", "worst")),
+    *(f"lyapunov.constructed_states.worst.{k}" for k in (
+        "kind", "scale", "t", "q", "dq", "r_norm", "Z_tilde_norm", "w_norm", "V", "Vdot", "Vdot_r", "Vdot_Z",
+        "rhs_55")),
 })
 
 MODEL_SUMMARY = frozenset({  # the report's .data.json model_summary

@@ -32,7 +32,11 @@ from ospnn.core.errors import OspnnError
 # resolved configuration: 1c92ee30edb8, 7102e1c8d270, 5e0e95622fe5 before, same values otherwise.
 # Issue 13 then added [controllers.posture] (the null-space posture term of redundant arms; unused
 # for 6 joints): ca385a7b0c92, 4d26cf37fa0e, 01212b82a7b0 before, same values otherwise.
-DIGESTS = {None: "8bc8003b26e6", "realtime": "cd8d71947a92", "realtime-observer": "41ecd9f4ae7d"}
+# Issue 12 added controllers.pdg.ki (default 0: PD + gravity) and controllers.nn.friction_input,
+# whose default follows the paper, z_f = [1, q, q̇] (before: [1, q̇]; a changed value, so the NN's
+# figures changed too): 8bc8003b26e6, cd8d71947a92, 41ecd9f4ae7d before (the last as
+# realtime-observer, renamed realtime-observer-retuned).
+DIGESTS = {None: "108b4cce5a26", "realtime": "d66661f9cb55", "realtime-observer-retuned": "d8f1939c5c98"}
 
 
 def test_defaults_round_trip():
@@ -76,13 +80,13 @@ def test_errors_name_the_key(data, match):
     [
         ({"controllers": {"nn": {"kappa": -1.0}}}, "realtime.toml: 'controllers.nn.kappa' must be positive, got -1.0"),
         ({"controllers": {"nn": {"F": [1.0, 2.0, -3.0, 4.0]}}},
-         "realtime.toml: 'controllers.nn.F' must be positive, got -3.0 at 'controllers.nn.F[2]'"),
+         "realtime.toml: 'controllers.nn.F' must be non-negative, got -3.0 at 'controllers.nn.F[2]'"),
         ({"controllers": {"nn": {"F": [1.0, 2.0, "x", 4.0]}}},
          "realtime.toml: 'controllers.nn.F[2]' must be a number, got 'x'"),
         ({"controllers": {"nn": {"hidden": [10, 10, 10]}}},
          "realtime.toml: 'controllers.nn.hidden' needs 4 values (M, B, g, f), got [10, 10, 10]"),
         ({"controllers": {"pdg": {"gain": 1}}},
-         "realtime.toml: unknown key 'controllers.pdg.gain' (known in 'controllers.pdg': kp, kv)"),
+         "realtime.toml: unknown key 'controllers.pdg.gain' (known in 'controllers.pdg': ki, kp, kv)"),
         ({"controllers": {"nn": []}}, "realtime.toml: 'controllers.nn' must be a table, got list"),
         (["not", "a", "table"], "realtime.toml: '<top level>' must be a table, got list"),
         ({"simulation": {"substeps": 2.0}}, "realtime.toml: 'simulation.substeps' must be an integer, got 2.0"),
@@ -134,9 +138,9 @@ def test_frozen_and_updated():
 
 def test_with_scenario_keeps_the_base():
     base = config_from_dict({"trajectory": {"radius": 0.08}, "simulation": {"log_decimation": 5}})
-    rt = with_scenario(base, "realtime-observer")
+    rt = with_scenario(base, "realtime-observer-retuned")
     assert rt.trajectory.radius == 0.08 and rt.simulation.log_decimation == 5
-    assert rt.sensing == load_config("realtime-observer").sensing
+    assert rt.sensing == load_config("realtime-observer-retuned").sensing
 
 
 def test_every_field_is_documented():
@@ -202,15 +206,17 @@ SPEC: dict[str, tuple] = {
     "controllers.id.kv": ("floats", "pos", 6),
     "controllers.pdg.kp": ("floats", "pos", 6),
     "controllers.pdg.kv": ("floats", "pos", 6),
+    "controllers.pdg.ki": ("floats", "nonneg", 6),  # 0: PD + gravity; > 0: PID + gravity
     "controllers.nn.kv": ("floats", "pos", 6),
     "controllers.nn.lam": ("floats", "pos", 6),
     "controllers.nn.lam_i": ("floats", "pos", 6),
     "controllers.nn.hidden": ("ints", "pos", 4),
-    "controllers.nn.F": ("floats", "pos", 4),
-    "controllers.nn.G": ("floats", "pos", 4),
+    "controllers.nn.F": ("floats", "nonneg", 4),  # 0 freezes a layer (the ablation study)
+    "controllers.nn.G": ("floats", "nonneg", 4),
     "controllers.nn.kappa": ("float", "pos"),
     "controllers.nn.v_init": ("float", "pos"),
     "controllers.nn.seed": ("int", None),
+    "controllers.nn.friction_input": ("str", ("position-velocity", "velocity")),
     "controllers.posture.k0": ("scale", "nonneg"),  # a number >= 0, or a non-empty list of them
     "controllers.posture.d0": ("scale", "nonneg"),
     "controllers.posture.q_rest": ("floats", None, None),

@@ -76,7 +76,7 @@ def test_wheel_holds_only_ospnn_and_its_data(wheel):
                 if "__pycache__" not in f.parts:
                     expected.add(f"{prefix}/{f.relative_to(ROOT / folder).as_posix()}")
     assert expected <= names, sorted(expected - names)
-    for data in ("ospnn/core/scenarios/realtime.toml", "ospnn/core/scenarios/realtime-observer.toml",
+    for data in ("ospnn/core/scenarios/realtime.toml", "ospnn/core/scenarios/realtime-observer-retuned.toml",
                  "ospnn/symbolic/robots/puma560.urdf", "ospnn/symbolic/native/derive.hpp",
                  "ospnn/symbolic/native/derive_main.cpp", "ospnn/sim/loop.c"):
         assert data in names

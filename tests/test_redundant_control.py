@@ -48,7 +48,9 @@ def test_square_robots_keep_their_layouts(robot):
         layout = ctl.controller_layout(model, LoopStructure.of(cfg, kind))
         assert not any(name.startswith("posture.") for name in layout.names), kind
         sizes[kind] = layout.size
-    assert sizes == {"id": 99, "pdg": 99, "nn": 49}  # 6 + 6 + 66 (π) + 21 (ramped circle); 18 + 4 + 4 + 2 + 21
+    # id: kp 6 + kv 6 + π 66 + the ramped circle 21; pdg: the same + ki 6 + dt 1;
+    # nn: kv, Λ, Λi 18 + F 4 + G 4 + κ, dt 2 + 21
+    assert sizes == {"id": 99, "pdg": 106, "nn": 49}
     nn = cfg.controllers.nn
     assert nn_layout(6, nn) == nn_layout(6, nn, 6)
     sl = nn_layout(6, nn, 6).slices()
@@ -67,7 +69,7 @@ def test_redundant_layouts_carry_the_posture(panda_setup):
     np.testing.assert_array_equal(values["posture.q_rest"], cfg.trajectory.centre_configuration)
     # task-space NN: inputs by the 7 joints, outputs by the 6 task rows
     layout = nn_layout(7, cfg.controllers.nn, 6)
-    assert layout.inputs == (8, 15, 8, 8) and layout.outputs == (36, 36, 6, 6)
+    assert layout.inputs == (8, 15, 8, 15) and layout.outputs == (36, 36, 6, 6)  # z_f = [1, q, q̇]
 
 
 # ----------------------------------------------------------------------------- the posture term

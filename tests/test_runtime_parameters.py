@@ -232,7 +232,9 @@ def _structures():
     for controller in ("id", "pdg", "nn", "zero"):
         for estimator, order in (("ideal", 0), ("diff-lpf", 3), ("kalman", 0), ("model-observer", 0)):
             for friction, exact in ((True, False), (True, True), (False, False)):
-                out.append(LoopStructure(controller, estimator, order, (3, 2, 4, 5) if controller == "nn" else (),
+                nn = controller == "nn"
+                out.append(LoopStructure(controller, estimator, order, (3, 2, 4, 5) if nn else (),
+                                         "velocity" if nn and exact else "position-velocity" if nn else "",
                                          friction, exact, ramped=friction))
     return out
 

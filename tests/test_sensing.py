@@ -193,7 +193,7 @@ def test_observer_scenario_is_shipped_and_its_disturbance_state_removes_friction
     """With friction on and no quantisation, the model-based observer's estimate of a real run
     is unbiased: its disturbance state takes up the friction the nominal model lacks."""
     model, scenario, _ = setup
-    cfg = load_config("realtime-observer")
+    cfg = load_config("realtime-observer-retuned")
     assert cfg.sensing.estimator == "model-observer" and cfg.sensing.quantise
     plain = config_from_dict({"sensing": {"estimator": "model-observer", "observer_bandwidth_hz": 18.0},
                               "simulation": {"log_decimation": 1}})

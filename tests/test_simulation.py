@@ -114,10 +114,13 @@ def test_nn_weights_stay_bounded(default_setup):
     assert run.status == "completed" and run.t[-1] == pytest.approx(cfg.trajectory.nn_duration)
     norms = run.diag[:, :8]
     assert np.all(np.isfinite(norms))
-    first_half = norms[run.t <= 30].max(axis=0)
-    second_half = norms[run.t > 30].max(axis=0)
-    # bounded and settling: the second half grows by less than a fifth over the first
-    assert np.all(second_half <= 1.2 * first_half + 1e-9)
+    # bounded and settling: the weights' growth slows down; from the third to the fourth
+    # quarter of the run each norm grows by less than a tenth, and less than it did from the
+    # second to the third (a drifting law keeps growing at the same rate or faster)
+    quarter = cfg.trajectory.nn_duration / 4
+    q2, q3, q4 = (norms[(run.t > k * quarter) & (run.t <= (k + 1) * quarter)].max(axis=0) for k in (1, 2, 3))
+    assert np.all(q4 <= 1.1 * q3 + 1e-9)
+    assert np.all(q4 - q3 <= np.maximum(q3 - q2, 0) + 0.02 * q3 + 1e-9)
 
 
 def test_diverging_run_stops_with_time_and_cause(default_setup):

@@ -84,6 +84,7 @@ STRUCTURE_CHANGES = {  # key: (another value, what must hold first for the key t
     "sensing.estimator": ("diff-lpf", {}),
     "sensing.lpf_order": (3, {"sensing": {"estimator": "diff-lpf"}}),
     "controllers.nn.hidden": ([5, 5, 5, 5], {}),
+    "controllers.nn.friction_input": ("velocity", {}),
     "friction.enabled": (False, {}),
     "friction.sign_smoothing_velocity": (0.0, {}),
     "trajectory.ramp_time": (0.0, {}),
@@ -245,7 +246,7 @@ def test_bad_options_exit_2(tmp_path, capsys, monkeypatch):
 
 
 def test_shipped_specs_are_valid():
-    for name in ("kappa", "model-error"):
+    for name in ("kappa", "model-scale"):
         plan = plan_sweep(load_spec(name))
         assert plan.runs and plan.structures == len(plan.spec.controllers)
 

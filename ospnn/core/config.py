@@ -1,8 +1,9 @@
 """The one configuration structure of ospnn: validated, documented, loadable from and written to TOML.
 
-Every field has a default. The defaults are this project's scenario, not the paper's: the paper
-gives no gains, trajectory details, network sizes or rates, so those were chosen here (each
-section says how). A TOML file names only what it changes::
+Every field has a default. The defaults are **our scenario: choices the paper leaves open**.
+The paper gives no gains, trajectory details, network sizes or rates, so those were chosen here
+(each section says how); where it does say (the networks' inputs, the weight laws, the robot),
+the defaults follow it. A TOML file names only what it changes::
 
     [friction]
     stiction_ratio = 0.3
@@ -151,6 +152,7 @@ Integers = Annotated[tuple[StrictInt, ...], BeforeValidator(_list_only)]
 Six = Annotated[Numbers, _length(6, "one per axis or joint"), _positive()]
 SixOrNone = Annotated[Numbers, _length(6, "one per axis or joint", empty_ok=True), _positive()]
 FourGains = Annotated[Numbers, _length(4, "M, B, g, f"), _positive()]
+FourRates = Annotated[Numbers, _length(4, "M, B, g, f"), _positive(allow_zero=True)]
 
 
 class _Section(BaseModel):
@@ -270,7 +272,13 @@ class InverseDynamicsConfig(_Section):
 
 
 class PDGravityConfig(_Section):
-    """PD plus gravity compensation: τ = Jᵀ(Kp e + Kv ė) + g(q)."""
+    """PD plus gravity compensation: τ = Jᵀ(Kp e + Kv ė + Ki ∫e) + g(q; π_model).
+
+    With ``ki`` zero (the default) it is the paper's PD + gravity; a positive ``ki`` makes it
+    PID + gravity. The shipped gains are our scenario, chosen to give the paper's PD + gravity
+    error level; they are weaker than the NN's own fixed feedback Kv r. The matched-gains study
+    runs it with that feedback instead: Kp = Kv Λ, Kd = Kv (and Ki = Kv Λi for PID + gravity).
+    """
 
     _key: ClassVar[str] = "controllers.pdg"
 
@@ -278,15 +286,25 @@ class PDGravityConfig(_Section):
     """Operational stiffness: N/m for x, y, z; N m/rad for the orientation axes."""
     kv: Six = (300.0, 300.0, 300.0, 4.0, 4.0, 10.0)
     """Operational damping: N s/m, then N m s/rad."""
+    ki: Annotated[Numbers, _length(6, "one per axis or joint"), _positive(allow_zero=True)] = (0.0,) * 6
+    """Operational integral gain: N/(m s) for x, y, z, then N m/(rad s); 0: PD + gravity."""
+
+
+FRICTION_INPUTS = ("position-velocity", "velocity")
+"""The friction network's input choices (``controllers.nn.friction_input``)."""
 
 
 class NNConfig(_Section):
     """The paper's NN adaptive controller, eqs. (14)-(15) and weight laws (38)-(45).
 
     F = Kv r + M̂x ẍr + B̂x ẋr + ĝx + f̂x, with four three-layer sigmoid networks whose inputs
-    are z_M = [1, q], z_B = [1, q, q̇], z_g = [1, q], z_f = [1, q̇]. Second-layer weights W start
-    at zero; first-layer weights V start uniformly random in [-v_init, v_init] (seeded), since
-    equal V would give every hidden unit the same update forever.
+    are z_M = [1, q], z_B = [1, q, q̇], z_g = [1, q] and z_f (``friction_input``). Second-layer
+    weights W start at zero; first-layer weights V start uniformly random in [-v_init, v_init]
+    (seeded), since equal V would give every hidden unit the same update forever.
+
+    The gains are our scenario (the paper gives none): chosen by experiment on the default circle.
+    A zero adaptation gain freezes that layer at its initial weights (F = G = 0: the fixed
+    feedback Kv r alone, the ablation study's "no learning").
     """
 
     _key: ClassVar[str] = "controllers.nn"
@@ -299,16 +317,20 @@ class NNConfig(_Section):
     """Λi (1/s^2)."""
     hidden: Annotated[Integers, _length(4, "M, B, g, f"), _positive()] = (10, 10, 10, 10)
     """Hidden nodes of the M, B, g and f networks."""
-    F: FourGains = (100.0, 100.0, 2000.0, 1000.0)
-    """Second-layer adaptation gains F_M, F_B, F_g, F_f."""
-    G: FourGains = (5.0, 5.0, 5.0, 5.0)
-    """First-layer adaptation gains G_M, G_B, G_g, G_f."""
+    F: FourRates = (100.0, 100.0, 2000.0, 1000.0)
+    """Second-layer adaptation gains F_M, F_B, F_g, F_f (>= 0; 0 freezes that network's W)."""
+    G: FourRates = (5.0, 5.0, 5.0, 5.0)
+    """First-layer adaptation gains G_M, G_B, G_g, G_f (>= 0; 0 freezes that network's V)."""
     kappa: Annotated[Number, _positive()] = 0.03
     """e-modification gain κ > 0."""
     v_init: Annotated[Number, _positive()] = 1.0
     """Half-width of the uniform first-layer initialisation."""
     seed: Integer = 2008
     """Seed of the first-layer initialisation."""
+    friction_input: Annotated[Text, _one_of(FRICTION_INPUTS)] = "position-velocity"
+    """Input of the friction network: ``position-velocity``, z_f = [1, q, q̇], the paper's
+    fx(q, q̇) = J⁻ᵀ(q) τf(q̇) (eqs. 5, 25); ``velocity``, z_f = [1, q̇], which cannot represent
+    the J⁻ᵀ(q) factor (the friction-input study compares the two)."""
 
 
 def _joint_gain_value(value):
@@ -350,8 +372,8 @@ class PostureConfig(_Section):
 
 
 class ControllersConfig(_Section):
-    """Gains of the three controllers. The paper gives none; the defaults were chosen by
-    experiment on the default circle (critically damped 50 rad/s inverse dynamics; PD + gravity
+    """Gains of the three controllers. The paper gives none; the defaults are our scenario,
+    chosen by experiment on the default circle (critically damped 50 rad/s inverse dynamics; PD + gravity
     of the paper's error level; NN feedback loops below ~80 rad/s at the 1 kHz rate, κ large
     enough that the weights stop drifting over 600 s runs)."""
 

@@ -1,0 +1,330 @@
+"""The paper's claims (and ours) put to the test: one verdict each, computed from the numbers.
+
+Two steps, kept apart so a verdict can be checked against its inputs: :func:`claim_figures`
+collects the figures from the studies (:mod:`ospnn.sim.studies`), the §4.1 study and the
+Lyapunov analysis into one flat ``{name: number}``; :func:`evaluate_claims` turns figures into
+:class:`Claim` verdicts and uses nothing else. ``.data.json`` holds both, so anyone can redo a
+verdict from the file.
+
+The compared figure is the last period's maximum |position error| per axis (mm), as in the
+paper's tables; "worst" is its maximum over x, y, z. A run that diverged has no figure: its
+``completed`` figure is 0 and the claims that need it say so. A claim whose inputs are missing
+has ``holds = None``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ospnn.sim.metrics import AXES
+
+NEAR = 2.0
+""""Within 2x": the NN's error at most twice inverse dynamics' (the paper: "about as well")."""
+SEVERAL = 3.0
+""""Several times worse": at least 3x."""
+DEGRADES = 2.0
+"""The NN "degrades" in real time: at least 2x its simulated error (the paper's Table 2 vs 1: ~8x)."""
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim, its criterion and its verdict."""
+
+    id: str
+    claim: str
+    """The claim in one sentence."""
+    source: str
+    """Where it comes from: the paper's section, or "ours"."""
+    criterion: str
+    """What is computed and the threshold."""
+    value: str
+    """Our figure, formatted (or why there is none)."""
+    holds: bool | None
+    """The verdict; None when the inputs are missing."""
+    figures: Mapping[str, float | None] = field(default_factory=dict)
+    """The figures the verdict was computed from (:func:`claim_figures` names)."""
+
+    def to_dict(self) -> dict:
+        return {"id": self.id, "claim": self.claim, "source": self.source, "criterion": self.criterion,
+                "value": self.value, "holds": self.holds, "figures": dict(self.figures)}
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def _axes(prefix: str, errors: Mapping[str, float] | None, out: dict) -> None:
+    """``prefix.x``, ``prefix.y``, ``prefix.z`` (mm), and ``prefix.completed`` (1 or 0)."""
+    out[f"{prefix}.completed"] = 0.0 if errors is None else 1.0
+    for a in AXES:
+        out[f"{prefix}.{a}"] = None if errors is None else float(errors[a])
+
+
+def _median(frame, where: Mapping) -> Mapping[str, float] | None:
+    from ospnn.sim.studies import median_steady, select
+
+    rows = select(frame, **where)
+    return median_steady(rows) if len(rows) else None
+
+
+def _completed_share(frame, where: Mapping) -> float | None:
+    from ospnn.sim.studies import select
+
+    rows = select(frame, **where)
+    return float((rows["status"] == "completed").mean()) if len(rows) else None
+
+
+def claim_figures(study=None, studies: Mapping | None = None, lyapunov=None) -> dict[str, float | None]:
+    """The figures every claim needs, flat: ``sim.nn.x`` (mm), ``payload2.id.y``, ...
+
+    Parameters
+    ----------
+    study : StudySummary, optional
+        The §4.1 study (exact model, ideal sensing); without it, the payload study's 0 kg runs
+        (the same configuration) stand in.
+    studies : mapping of str to StudyResult, optional
+        :func:`ospnn.sim.studies.run_studies`'s results (any subset).
+    lyapunov : LyapunovFigures, optional
+        The Lyapunov analysis of :func:`ospnn.analysis.verify.run_verify`.
+    """
+    studies = studies or {}
+    out: dict[str, float | None] = {}
+    payload = studies.get("payload")
+    for c in ("id", "pdg", "nn"):
+        if study is not None and c in study.controllers:
+            m = study.controllers[c]
+            _axes(f"sim.{c}", None if m.diverged else m.steady_max_abs_error_mm.to_dict(), out)
+        elif payload is not None:
+            _axes(f"sim.{c}", _median(payload.frame, {"controller": c, "plant.payload.mass": 0.0}), out)
+    if payload is not None:
+        for c in ("id", "pdg", "nn"):
+            _axes(f"payload2.{c}", _median(payload.frame, {"controller": c, "plant.payload.mass": 2.0}), out)
+    me = studies.get("model-error")
+    if me is not None:
+        for c in ("id", "pdg"):
+            where = {"controller": c, "model_error.relative_std": 0.1}
+            _axes(f"me10.{c}", _median(me.frame, where), out)
+            out[f"me10.{c}.share_completed"] = _completed_share(me.frame, where)
+    matched = studies.get("matched-gains")
+    if matched is not None:
+        for variant in ("matched", "matched-pid"):
+            _axes(f"{variant}.pdg", _median(matched.frame, {"controller": "pdg", "variant": variant}), out)
+    ablation = studies.get("ablation")
+    if ablation is not None:
+        for variant in ("learning", "second-layer-only", "fixed-feedback"):
+            _axes(f"ablation.{variant}.nn", _median(ablation.frame, {"controller": "nn", "variant": variant}), out)
+        _axes("ablation.pdg", _median(ablation.frame, {"controller": "pdg", "variant": "learning"}), out)
+    realtime = studies.get("realtime")
+    if realtime is not None:
+        for variant, short in (("exact", "rt"), ("model-error-10", "rt_me10")):
+            for est in ("diff-lpf", "kalman", "model-observer"):
+                _axes(f"{short}.{est}.nn", _median(realtime.frame, {"controller": "nn", "variant": variant,
+                                                                    "sensing.estimator": est}), out)
+    observer = studies.get("observer")
+    if observer is not None:
+        for variant, short in (("exact", "obs"), ("model-error-10", "obs_me10"), ("payload-2kg", "obs_payload2")):
+            _axes(f"{short}.nn", _median(observer.frame, {"controller": "nn", "variant": variant}), out)
+    if lyapunov is not None:
+        for name in ("br", "bZ", "max_r_norm_post_transient", "br_over_max_r", "max_Z_tilde_norm"):
+            value = getattr(lyapunov, name)
+            out[f"lyapunov.{name}"] = None if value is None else float(value)
+        check = lyapunov.constructed
+        for name, value in (("constructed_states", check.count_outside),
+                            ("constructed_fraction_Vdot_negative", check.fraction_Vdot_negative),
+                            ("constructed_worst_Vdot", check.worst_Vdot),
+                            ("constructed_fraction_w_within_wM", check.fraction_w_within_wM),
+                            ("constructed_fraction_Vdot_negative_where_w_within_wM",
+                             check.fraction_Vdot_negative_where_w_within_wM)):
+            out[f"lyapunov.{name}"] = None if value is None else float(value)
+    return out
+
+
+# ----------------------------------------------------------------------------- verdicts
+
+
+def _get(fig: Mapping, prefix: str) -> np.ndarray | None:
+    values = [fig.get(f"{prefix}.{a}") for a in AXES]
+    if any(v is None or not math.isfinite(v) for v in values):
+        return None
+    return np.array(values, dtype=float)
+
+
+def _ran(fig: Mapping, prefix: str) -> bool | None:
+    """True: completed; False: diverged; None: not run."""
+    done = fig.get(f"{prefix}.completed")
+    return None if done is None else bool(done)
+
+
+def _used(fig: Mapping, *prefixes: str, extra: tuple[str, ...] = ()) -> dict:
+    keys = [f"{p}.{s}" for p in prefixes for s in (*AXES, "completed")] + list(extra)
+    return {k: fig.get(k) for k in keys if k in fig}
+
+
+def _ratio_text(ratio: float, axis: str | None = None) -> str:
+    return f"{ratio:.3g}x" + (f" ({axis})" if axis else "")
+
+
+def _missing(what: str) -> str:
+    return f"not available: {what}"
+
+
+def _within(fig, id_, claim, source, num: str, den: str, what: str) -> Claim:
+    """``num`` within NEAR x of ``den`` on every axis."""
+    criterion = f"max over x, y, z of {what}, last-period max error, <= {NEAR:g}"
+    used = _used(fig, num, den)
+    a, b = _get(fig, num), _get(fig, den)
+    if _ran(fig, num) is False or _ran(fig, den) is False:
+        who = num if _ran(fig, num) is False else den
+        return Claim(id_, claim, source, criterion, f"{who} diverged", _ran(fig, num) is not False, used)
+    if a is None or b is None:
+        return Claim(id_, claim, source, criterion, _missing(f"{num} or {den}"), None, used)
+    ratios = a / b
+    k = int(np.argmax(ratios))
+    return Claim(id_, claim, source, criterion, _ratio_text(float(ratios[k]), AXES[k]), bool(ratios[k] <= NEAR), used)
+
+
+def _worst_ratio(fig, id_, claim, source, num: str, den: str, criterion: str, *, at_least: float | None = None,
+                 at_most: float | None = None, diverged: bool | None = None) -> Claim:
+    """worst(``num``) / worst(``den``) against ``at_least`` or ``at_most`` (worst: the largest
+    axis). ``diverged`` is the verdict when ``num`` diverged (a divergence counts as worse)."""
+    used = _used(fig, num, den)
+    if _ran(fig, num) is False:
+        return Claim(id_, claim, source, criterion, f"{num} diverged",
+                     diverged if _ran(fig, den) is True else None, used)
+    a, b = _get(fig, num), _get(fig, den)
+    if a is None or b is None:
+        return Claim(id_, claim, source, criterion, _missing(f"{num} or {den}"), None, used)
+    ratio = float(a.max() / b.max())
+    holds = ratio >= at_least if at_least is not None else ratio <= at_most
+    return Claim(id_, claim, source, criterion, _ratio_text(ratio), bool(holds), used)
+
+
+def _worse(fig, id_, claim, source, num: str, den: str, what: str) -> Claim:
+    """``num``'s worst axis at least SEVERAL x ``den``'s; a diverged ``num`` is worse."""
+    criterion = f"{what}: worst axis over worst axis, last-period max error, >= {SEVERAL:g} (a divergence counts as worse)"
+    return _worst_ratio(fig, id_, claim, source, num, den, criterion, at_least=SEVERAL, diverged=True)
+
+
+def _learning(fig) -> Claim:
+    id_, source = "learning-not-feedback", "ours (the paper attributes the NN's result to learning)"
+    claim = "Learning, not the NN's fixed feedback Kv r, is what brings the NN below PD + gravity."
+    criterion = ("NN learning below PD + gravity (worst axis), and the NN with F = G = 0 (Kv r alone) "
+                 "not below it (or diverged)")
+    used = _used(fig, "ablation.learning.nn", "ablation.fixed-feedback.nn", "ablation.pdg")
+    learn, fixed, pdg = (_get(fig, p) for p in ("ablation.learning.nn", "ablation.fixed-feedback.nn", "ablation.pdg"))
+    fixed_ran = _ran(fig, "ablation.fixed-feedback.nn")
+    if learn is None or pdg is None or fixed_ran is None:
+        return Claim(id_, claim, source, criterion, _missing("the ablation study"), None, used)
+    fixed_text = "diverged" if fixed_ran is False else f"{fixed.max():.3g} mm"
+    value = f"learning {learn.max():.3g} mm, Kv r alone {fixed_text}, PD + gravity {pdg.max():.3g} mm"
+    holds = bool(learn.max() < pdg.max() and (fixed_ran is False or fixed.max() >= pdg.max()))
+    return Claim(id_, claim, source, criterion, value, holds, used)
+
+
+def _degrades(fig) -> Claim:
+    return _worst_ratio(
+        fig, "nn-degrades-realtime", "The NN degrades in real time with backward difference + low-pass velocity.",
+        "paper §4.2, Table 2", "rt.diff-lpf.nn", "sim.nn",
+        f"NN, real time with diff-lpf over NN in simulation, worst axis, >= {DEGRADES:g} (a divergence counts)",
+        at_least=DEGRADES, diverged=True)
+
+
+def _observer(fig) -> Claim:
+    return _worst_ratio(
+        fig, "observer-restores-nn", "A model-based velocity observer brings the NN back within 2x of its simulated "
+        "error, with the model's 10 % errors (NN gains retuned for the observer).", "paper §5 (future work); ours",
+        "obs_me10.nn", "sim.nn", f"NN, real time with the model observer (realtime-observer-retuned) at 10 % model "
+        f"error, over NN in simulation, worst axis, <= {NEAR:g}", at_most=NEAR, diverged=False)
+
+
+def _bounds(fig) -> Claim:
+    id_, source = "lyapunov-bounds", "paper §3, (56)-(57)"
+    claim = "‖r‖ and ‖Z̃‖ stay within the ultimate bounds br and bZ̃; how tight the bounds are."
+    criterion = ("largest post-transient ‖r‖ <= br and largest ‖Z̃‖ <= bZ̃ (the tightest fit of the family); "
+                 "tightness: each bound over the largest observed value")
+    keys = ("lyapunov.br", "lyapunov.max_r_norm_post_transient", "lyapunov.bZ", "lyapunov.max_Z_tilde_norm")
+    used = {k: fig.get(k) for k in keys}
+    br, r, bz, z = (used[k] for k in keys)
+    if None in (br, r, bz, z) or r <= 0 or z <= 0:
+        return Claim(id_, claim, source, criterion, _missing("the Lyapunov analysis"), None, used)
+    value = f"br = {br:.3g} is {br / r:.3g}x the largest ‖r‖ ({r:.3g}); bZ̃ = {bz:.3g} is {bz / z:.3g}x the largest ‖Z̃‖"
+    return Claim(id_, claim, source, criterion, value, bool(r <= br and z <= bz), used)
+
+
+def _vdot(fig) -> Claim:
+    id_, source = "lyapunov-vdot-outside", "paper §3, (47)-(57)"
+    claim = "Outside the bounds (56)-(57), V of (47) decreases (V̇ < 0)."
+    criterion = "V̇ < 0 at every constructed state with ‖r‖ > br or ‖Z̃‖ > bZ̃ (sampled over the region)"
+    keys = ("lyapunov.constructed_states", "lyapunov.constructed_fraction_Vdot_negative",
+            "lyapunov.constructed_worst_Vdot", "lyapunov.constructed_fraction_w_within_wM",
+            "lyapunov.constructed_fraction_Vdot_negative_where_w_within_wM")
+    used = {k: fig.get(k) for k in keys if k in fig}
+    n, frac = used.get("lyapunov.constructed_states"), used.get("lyapunov.constructed_fraction_Vdot_negative")
+    if not n or frac is None:
+        return Claim(id_, claim, source, criterion, _missing("the constructed-state check"), None, used)
+    worst = used.get("lyapunov.constructed_worst_Vdot")
+    value = f"V̇ < 0 at {100 * frac:.3g} % of {int(n)} states"
+    within, frac_within = (used.get(k) for k in keys[3:])
+    if within is not None:  # the theorem assumes ‖w‖ <= wM: say where that held
+        value += f"; ‖w‖ <= wM held at {100 * within:.3g} %"
+        if frac_within is not None:
+            value += f", V̇ < 0 at {100 * frac_within:.3g} % of those"
+    if worst is not None:
+        value += f"; worst V̇ = {worst:.3g}"
+    return Claim(id_, claim, source, criterion, value, bool(frac == 1.0), used)
+
+
+CLAIMS: tuple[Callable[[Mapping], Claim], ...] = (
+    lambda f: _within(f, "nn-near-id", "The NN tracks within 2x of inverse dynamics, with the exact model.",
+                      "paper §4.1, Table 1", "sim.nn", "sim.id", "NN / inverse dynamics"),
+    lambda f: _within(f, "nn-near-id-model-error", "The same with 10 % model error (median over the draws).",
+                      "ours (the paper's motivation)", "sim.nn", "me10.id",
+                      "NN / inverse dynamics' median at 10 % model error"),
+    lambda f: _within(f, "nn-near-id-payload", "The same with an unknown 2 kg payload.", "ours",
+                      "payload2.nn", "payload2.id", "NN / inverse dynamics at 2 kg"),
+    lambda f: _worse(f, "pdg-worse-shipped", "PD + gravity is several times worse than the NN (shipped gains).",
+                     "paper §4.1, Table 1", "sim.pdg", "sim.nn", "PD + gravity / NN"),
+    lambda f: _worse(f, "pdg-worse-matched", "PD + gravity is several times worse than the NN at matched gains "
+                     "(Kp = Kv Λ, Kd = Kv).", "ours", "matched.pdg", "sim.nn", "matched PD + gravity / NN"),
+    lambda f: _worse(f, "pid-worse-matched", "PID + gravity with the NN's whole feedback (Ki = Kv Λi) is several "
+                     "times worse than the NN.", "ours", "matched-pid.pdg", "sim.nn", "matched PID + gravity / NN"),
+    _learning,
+    _degrades,
+    _observer,
+    lambda f: _worst_ratio(
+        f, "observer-restores-nn-payload", "The same with an unknown 2 kg payload (the observer's model does not "
+        "know it either).", "ours", "obs_payload2.nn", "sim.nn", f"NN, real time with the model observer "
+        f"(realtime-observer-retuned) at 2 kg, over NN in simulation, worst axis, <= {NEAR:g}", at_most=NEAR,
+        diverged=False),
+    _bounds,
+    _vdot,
+)
+"""Every claim, in the report's order: each a function of the figures alone."""
+
+
+def evaluate_claims(figures: Mapping[str, float | None]) -> tuple[Claim, ...]:
+    """The verdict of every claim of :data:`CLAIMS` from ``figures`` (:func:`claim_figures`)."""
+    return tuple(make(figures) for make in CLAIMS)
+
+
+def compute_claims(study=None, studies: Mapping | None = None, realtime=None, lyapunov=None) -> tuple[Claim, ...]:
+    """:func:`evaluate_claims` of :func:`claim_figures`. ``realtime`` (the report's §4.2
+    comparison) is accepted for symmetry and unused: the real-time claims come from the
+    ``realtime`` study, which varies the model error too."""
+    return evaluate_claims(claim_figures(study, studies, lyapunov))
+
+
+def format_claims(claims) -> str:
+    """The claims as plain text, one block per claim (``ospnn study claims``)."""
+    lines = []
+    for c in claims:
+        verdict = "holds" if c.holds else "FAILS" if c.holds is False else "n/a"
+        lines += [f"[{verdict}] {c.id}: {c.claim} ({c.source})", f"    criterion: {c.criterion}",
+                  f"    ours:      {c.value}"]
+    held = sum(c.holds is True for c in claims)
+    failed = sum(c.holds is False for c in claims)
+    lines.append(f"{held} hold, {failed} fail, {len(claims) - held - failed} undecided, of {len(claims)} claims")
+    return "\n".join(lines)

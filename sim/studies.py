@@ -1,0 +1,279 @@
+"""The studies of the comparison: shipped sweep specs that put the paper's claims to a fair test.
+
+Each study is a sweep spec in ``sim/sweeps/`` with a ``[study]`` table (title, question), run
+on Dask by :func:`run_studies` (``ospnn study NAME``, and by the report), its rows in an SQLite
+file per study. A rerun resumes: runs already recorded (the same resolved configuration and
+controller) are not simulated again, so a warm report simulates nothing.
+
+========================  =====================================================================
+``payload``               (a) a point mass of 0-5 kg at the end effector, unknown to every model
+``model-error``           (b) every model parameter off by 5, 10, 20, 30 % (1 std), 50 draws each
+``matched-gains``         (c) PD + gravity with the NN's own feedback, and as PID + gravity
+``ablation``              (d) the NN with learning off (F = G = 0), first layers frozen (G = 0)
+``seeds``                 (e) 50 first-layer initialisations of the NN
+``friction-input``        (f) z_f = [1, q, q̇] (the paper's fx(q, q̇)) against [1, q̇]
+``realtime``              (g) §4.2 with every estimator, exact model, 10 % model error, 2 kg
+``observer``              (g) the model observer with NN gains retuned for it, the same three
+========================  =====================================================================
+
+The sizes shipped are those of the report; ``size`` changes the draws of ``model-error`` and the
+seeds of ``seeds`` and ``friction-input`` (:meth:`ospnn.sim.sweep.SweepSpec.resized`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import time
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ospnn.core import progress
+from ospnn.core.config import Config, with_scenario
+from ospnn.sim.metrics import AXES
+from ospnn.sim.sweep import (
+    SWEEPS_DIR, SweepSpec, SweepSpecError, dask_client, load_spec, plan_sweep, read_sweep, run_sweep,
+)
+
+STUDIES: tuple[str, ...] = ("payload", "model-error", "matched-gains", "ablation", "seeds", "friction-input",
+                            "realtime", "observer")
+"""The shipped studies, in the report's order."""
+
+STEADY = tuple(f"steady_max_abs_error_mm_{a}" for a in AXES)
+"""The compared figure: the last period's maximum |position error| per axis (mm)."""
+
+
+class StudyError(SweepSpecError):
+    """An unknown study name or a size that does not apply."""
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """One study's runs, as recorded."""
+
+    name: str
+    """The study (one of :data:`STUDIES`)."""
+    title: str
+    question: str
+    db: Path
+    """The SQLite file of its rows."""
+    frame: object
+    """:func:`ospnn.sim.sweep.read_sweep` of ``db``, restricted to this study's runs (a pandas
+    DataFrame; one row per run; errors in mm, the orientation in degrees)."""
+    axes: tuple[str, ...]
+    """The swept keys in spec order (``variant`` first when the study has variants)."""
+    runs: int
+    """Runs of the study."""
+    completed: int
+    """Of those, the runs that completed (the others diverged or could not run)."""
+    wall_s: float
+    """Wall-clock time of this study in this call (s): reading only when every run was recorded."""
+    size: int | None
+    """The study's size (draws or seeds), None when it has none."""
+
+    def summary(self) -> list[dict]:
+        """Per group of the grid (every axis but the seeds) and controller: the number of runs,
+        completed runs, and the median and maximum over them of each axis's last-period
+        maximum error (mm). JSON-ready."""
+        frame = self.frame
+        groups = [a for a in self.axes if not a.endswith(".seed")]
+        out = []
+        for keys, rows in frame.groupby([*groups, "controller"], sort=False) if len(frame) else ():
+            keys = keys if isinstance(keys, tuple) else (keys,)
+            ok = rows[rows["status"] == "completed"]
+            entry = {k: _plain(v) for k, v in zip([*groups, "controller"], keys)}
+            entry.update(runs=int(len(rows)), completed=int(len(ok)))
+            for a, column in zip(AXES, STEADY):
+                values = ok[column].to_numpy(dtype=float)
+                entry[f"median_steady_mm_{a}"] = float(np.median(values)) if len(values) else None
+                entry[f"max_steady_mm_{a}"] = float(values.max()) if len(values) else None
+            out.append(entry)
+        return out
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "title": self.title, "question": self.question, "db": str(self.db),
+                "axes": list(self.axes), "runs": self.runs, "completed": self.completed, "size": self.size,
+                "wall_s": self.wall_s, "summary": self.summary()}
+
+
+def _plain(value):
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def study_spec(name: str, config: Config | None = None, size: int | None = None) -> SweepSpec:
+    """The spec of study ``name`` over ``config`` (default: the defaults), resized to ``size``.
+
+    The spec's own base (a scenario name or a ``[base]`` table) is laid over ``config``, so a
+    study of the report runs on the report's robot and settings.
+
+    Raises
+    ------
+    StudyError
+        ``name`` is not a shipped study, or ``size`` is given for a study without a size.
+    """
+    if name not in STUDIES:
+        raise StudyError(f"unknown study {name!r} (known: {', '.join(STUDIES)}, or claims)")
+    spec = load_spec(name)
+    config = config if config is not None else Config()
+    raw = tomllib.loads((SWEEPS_DIR / f"{name}.toml").read_text(encoding="utf-8")).get("base")
+    if isinstance(raw, str):
+        base = with_scenario(config, raw)
+    elif isinstance(raw, Mapping):
+        base = config.updated(dict(raw), f"{spec.source} [base] over the configuration")
+    else:
+        base = config
+    spec = dataclasses.replace(spec, base=base)
+    if size is not None:
+        if spec.size is None:
+            raise StudyError(f"study {name} has no size to change (--size applies to model-error, seeds, "
+                             "friction-input)")
+        spec = spec.resized(size)
+    return spec
+
+
+def run_studies(config: Config, out_dir: str | Path, names: Sequence[str] = STUDIES, *, size: int | None = None,
+                workers: int | None = None, scheduler: str | None = None, client=None,
+                show_progress: bool = True) -> dict[str, StudyResult]:
+    """Run (or resume) the named studies over ``config``; one Dask cluster serves them all.
+
+    Parameters
+    ----------
+    config
+        The configuration the studies start from (each laid under the study's own base).
+    out_dir
+        Where ``<study>.sqlite`` files go (created).
+    names
+        Which studies, in order (default all of :data:`STUDIES`).
+    size
+        Draws or seeds of the studies that have a size (None: the shipped sizes); the others
+        keep theirs.
+    workers, scheduler, client
+        As for :func:`ospnn.sim.sweep.run_sweep`: a new local cluster of ``workers`` processes
+        (default one per core), an existing one by address, or a ``distributed.Client``.
+
+    Returns
+    -------
+    dict
+        Study name -> :class:`StudyResult`, in the order of ``names``.
+    """
+    specs = {}
+    for n in names:
+        spec = study_spec(n, config)
+        specs[n] = spec.resized(size) if size is not None and spec.size is not None else spec
+    plans = {n: plan_sweep(s) for n, s in specs.items()}
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    total = sum(len(p.runs) for p in plans.values())
+    progress.report(f"studies {', '.join(names)}: {total} runs in all")
+    results = {}
+    with contextlib.ExitStack() as stack:
+        shared = client
+
+        def cluster():
+            nonlocal shared
+            if shared is None:
+                shared = stack.enter_context(dask_client(workers, scheduler))
+            return shared
+
+        for name, plan in plans.items():
+            db = out / f"{name}.sqlite"
+            _set_aside_if_other(db, plan)
+            start = time.perf_counter()
+            keys = {r.run_key for r in plan.runs}
+            # resume: only runs not yet recorded need the cluster
+            done = _recorded(db) & keys
+            if len(done) < len(keys):
+                run_sweep(plan, db, client=cluster(), resume=True, show_progress=show_progress)
+            recorded = read_sweep(db)
+            frame = recorded[recorded["run_key"].isin(keys)].reset_index(drop=True)  # not older versions' rows
+            frame.attrs.update(recorded.attrs)
+            spec = plan.spec
+            results[name] = StudyResult(
+                name=name, title=spec.study.get("title", name), question=spec.study.get("question", ""), db=db,
+                frame=frame, axes=tuple(spec.axis_order), runs=len(plan.runs),
+                completed=int((frame["status"] == "completed").sum()), wall_s=time.perf_counter() - start,
+                size=spec.size)
+            progress.report(f"study {name}: {results[name].completed} of {len(plan.runs)} runs completed "
+                            f"({len(done)} already recorded) in {results[name].wall_s:.1f} s")
+    return results
+
+
+def _recorded(db: Path) -> set[str]:
+    import sqlite3
+
+    if not db.is_file():
+        return set()
+    with contextlib.closing(sqlite3.connect(db)) as conn:
+        try:
+            return {r[0] for r in conn.execute("SELECT run_key FROM runs")}
+        except sqlite3.DatabaseError:
+            return set()
+
+
+def _set_aside_if_other(db: Path, plan) -> None:
+    """A study database over other axes (the study's spec changed since) is renamed aside
+    (``<name>.sqlite.<n>.old``), never overwritten: its rows stay readable."""
+    import json
+    import sqlite3
+
+    if not db.is_file():
+        return
+    axes = [[k, kind] for k, kind in plan.spec.kinds.items()]
+    try:
+        with contextlib.closing(sqlite3.connect(db)) as conn:
+            stored = json.loads(dict(conn.execute("SELECT key, value FROM sweep_meta"))["axes"])
+    except (sqlite3.DatabaseError, KeyError, ValueError):
+        stored = None
+    if stored == axes:
+        return
+    for n in range(1, 1000):
+        aside = db.with_name(f"{db.name}.{n}.old")
+        if not aside.exists():
+            for suffix in ("-wal", "-shm"):
+                side = db.with_name(db.name + suffix)
+                if side.exists():
+                    side.rename(aside.with_name(aside.name + suffix))
+            db.rename(aside)
+            progress.report(f"{db}: a database of another version of the study, renamed to {aside.name}")
+            return
+
+
+# ----------------------------------------------------------------------------- figures of a study
+
+
+def steady(rows, axis: str | None = None) -> np.ndarray:
+    """Last-period maximum error (mm) of completed rows: per axis (N, 3), or one axis (N,)."""
+    ok = rows[rows["status"] == "completed"]
+    if axis is not None:
+        return ok[f"steady_max_abs_error_mm_{axis}"].to_numpy(dtype=float)
+    return ok[list(STEADY)].to_numpy(dtype=float)
+
+
+def select(frame, **where):
+    """Rows of ``frame`` where every column equals its value (keys with dots given with
+    underscores are not supported: pass a dict through ``**{"plant.payload.mass": 2.0}``)."""
+    mask = np.ones(len(frame), dtype=bool)
+    for key, value in where.items():
+        column = frame[key]
+        if isinstance(value, float):
+            mask &= np.isclose(column.to_numpy(dtype=float), value)
+        else:
+            mask &= (column == value).to_numpy()
+    return frame[mask]
+
+
+def median_steady(rows) -> dict[str, float] | None:
+    """Median over completed rows of each axis's last-period maximum error (mm); None without any."""
+    values = steady(rows)
+    if not len(values):
+        return None
+    return {a: float(v) for a, v in zip(AXES, np.median(values, axis=0))}
+
+
+def finite_or_none(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
