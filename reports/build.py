@@ -42,9 +42,10 @@ from ospnn.symbolic.summary import model_summary
 
 DEFAULT_OUT = Path("out") / "report" / "ospnn-report.pdf"
 """Default output, relative to the current directory (like ``out/simulate`` and ``out/verify``)."""
-TITLE = "Operational-space NN adaptive motion control of the PUMA 560: ospnn report"
-OBSERVER_LABEL = "model-observer-restored-gains"
-"""The §4.2 label of the observer scenario with the NN gains it allows."""
+TITLE = "Operational-space NN adaptive motion control: ospnn report"
+OBSERVER_LABEL = "model-observer, retuned NN gains"
+"""The §4.2 label of the ``realtime-observer-retuned`` scenario: the model-based observer with NN gains of its own
+(slower adaptation F, G and a stronger κ than §4.1's; the report prints the ratios)."""
 
 T = TypeVar("T")
 
@@ -81,6 +82,10 @@ class ReportInputs:
     """The property verification, or why it is missing."""
     realtime: RealtimeComparison | Unavailable
     """The §4.2 emulation, or why it is missing."""
+    studies: Mapping | Unavailable = field(default_factory=lambda: Unavailable("studies were not collected"))
+    """Study name -> :class:`ospnn.sim.studies.StudyResult` (some may be missing), or why there are none."""
+    claims: tuple | Unavailable = field(default_factory=lambda: Unavailable("claims were not computed"))
+    """The :class:`ospnn.analysis.claims.Claim` verdicts, or why they are missing."""
     timings: dict = field(default_factory=dict)
     """Stage -> wall time (s)."""
 
@@ -93,6 +98,7 @@ def output_paths(out_pdf: Path) -> dict[str, Path]:
         "data": out_pdf.with_name(out_pdf.stem + ".data.json"),
         "simulate": out_pdf.with_name(out_pdf.stem + "-simulate"),
         "realtime": out_pdf.with_name(out_pdf.stem + "-realtime"),
+        "studies": out_pdf.with_name(out_pdf.stem + "-studies"),
     }
 
 
@@ -131,7 +137,8 @@ def collect(config: Config, out_pdf: Path, *, bench_seconds: tuple[float, float]
             bench_sweep: tuple[int, float],
             bench: BenchFigures | None, study: tuple[StudySummary, Mapping[str, RunResult]] | None,
             analysis: VerifyResult | Unavailable | None, realtime: RealtimeComparison | Unavailable | None,
-            crosscheck_states: int, controllers) -> ReportInputs:
+            crosscheck_states: int, controllers, studies=None, claims=None,
+            study_size: int | None = None) -> ReportInputs:
     """Run (or take) every input; see :func:`build_report` for the arguments."""
     paths = output_paths(out_pdf)
     timings: dict[str, float] = {}
@@ -161,10 +168,16 @@ def collect(config: Config, out_pdf: Path, *, bench_seconds: tuple[float, float]
         # §4.2 runs the realtime scenario (sensing and the gains it forces) over this configuration,
         # then the observer scenario with the NN gains it allows
         realtime_config = with_scenario(config, "realtime")
-        observer = {OBSERVER_LABEL: with_scenario(config, "realtime-observer")}
+        observer = {OBSERVER_LABEL: with_scenario(config, "realtime-observer-retuned")}
         realtime = _optional("real-time emulation", "ospnn.sim.study.run_realtime",
                              lambda: run_realtime(realtime_config, out_dir=paths["realtime"], extra=observer),
                              timings)
+    if studies is None:
+        studies = _optional("studies", "ospnn.sim.studies.run_studies",
+                            lambda: _run_studies(config, paths["studies"], study_size), timings)
+    if claims is None:
+        claims = _optional("claims", "ospnn.analysis.claims.compute_claims",
+                           lambda: _compute_claims(study_summary, studies, realtime, analysis), timings)
     if bench is None:
         bench = timed("benchmark", lambda: run_bench(config, bench_seconds[0], bench_seconds[1], bench_repeats,
                                                          sweep_runs=bench_sweep[0], sweep_nn_seconds=bench_sweep[1]))
@@ -183,8 +196,25 @@ def collect(config: Config, out_pdf: Path, *, bench_seconds: tuple[float, float]
         bench_repeats=bench_repeats,
         analysis=analysis,
         realtime=realtime,
+        studies=studies,
+        claims=claims,
         timings=timings,
     )
+
+
+def _run_studies(config: Config, out_dir: Path, size: int | None) -> dict:
+    from ospnn.sim.studies import run_studies  # imported here: a missing module is the section's "not available"
+
+    return dict(run_studies(config, out_dir, size=size))
+
+
+def _compute_claims(study: StudySummary, studies, realtime, analysis) -> tuple:
+    from ospnn.analysis.claims import compute_claims
+
+    return tuple(compute_claims(
+        study, {} if isinstance(studies, Unavailable) else studies,
+        None if isinstance(realtime, Unavailable) else realtime,
+        None if isinstance(analysis, Unavailable) else analysis.lyapunov))
 
 
 def _data(part: VerifyResult | RealtimeComparison | Unavailable) -> dict:
@@ -192,6 +222,16 @@ def _data(part: VerifyResult | RealtimeComparison | Unavailable) -> dict:
     if isinstance(part, Unavailable):
         return {"not_available": part.reason}
     return part.to_dict()
+
+
+def studies_data(studies) -> dict:
+    """The studies as report data: per study its name, title, database, runs, completed runs, wall time
+    and the per-group summary the report shows (:func:`ospnn.reports.studies.study_data`)."""
+    from ospnn.reports.studies import study_data
+
+    if isinstance(studies, Unavailable):
+        return {"not_available": studies.reason}
+    return {name: study_data(s) for name, s in studies.items()}
 
 
 def write_report(inp: ReportInputs) -> Path:
@@ -207,7 +247,9 @@ def write_report(inp: ReportInputs) -> Path:
         commit = inp.versions.get("ospnn commit")  # absent when not run from a checkout
         build = f"commit {commit.split()[0][:10]}" if commit else f"ospnn {inp.versions.get('ospnn', '')}".strip()
         footer = f"ospnn report · configuration {inp.config.digest()} · {build} · {inp.date}"
-        pdf.render(flow, paths["pdf"], store, title=TITLE, footer=footer)
+        from ospnn.reports.sections import robot_name
+        pdf.render(flow, paths["pdf"], store, title=TITLE.replace("control:", f"control of the {robot_name(inp)}:"),
+                   footer=footer)
     inp.timings["PDF layout"] = time.perf_counter() - start
     data = {
         "date": inp.date,
@@ -220,6 +262,9 @@ def write_report(inp: ReportInputs) -> Path:
         "study": inp.study.to_dict(),
         "realtime": _data(inp.realtime),
         "bench": inp.bench.to_dict(),
+        "studies": studies_data(inp.studies),
+        "claims": ({"not_available": inp.claims.reason} if isinstance(inp.claims, Unavailable)
+                   else [c.to_dict() for c in inp.claims]),
         "timings_s": inp.timings,
     }
     write_atomic(paths["data"], json.dumps(data, indent=2, default=_jsonable))
@@ -232,7 +277,8 @@ def build_report_with_inputs(config: Config | None = None, out_pdf: str | Path =
            bench: BenchFigures | None = None, study: tuple[StudySummary, Mapping[str, RunResult]] | None = None,
            analysis: VerifyResult | Unavailable | None = None,
            realtime: RealtimeComparison | Unavailable | None = None, crosscheck_states: int = 50,
-           controllers=None) -> tuple[Path, ReportInputs]:
+           controllers=None, studies: Mapping | Unavailable | None = None, claims=None,
+           study_size: int | None = None) -> tuple[Path, ReportInputs]:
     """:func:`build_report`, also returning the collected inputs."""
     config = config if config is not None else Config()
     start = time.perf_counter()
@@ -241,7 +287,7 @@ def build_report_with_inputs(config: Config | None = None, out_pdf: str | Path =
         bench_seconds=bench_seconds or (COMPILED_SECONDS, REFERENCE_SECONDS), bench_repeats=bench_repeats,
         bench_sweep=bench_sweep or (SWEEP_RUNS, SWEEP_NN_SECONDS),
         bench=bench, study=study, analysis=analysis, realtime=realtime, crosscheck_states=crosscheck_states,
-        controllers=controllers or CONTROLLERS,
+        controllers=controllers or CONTROLLERS, studies=studies, claims=claims, study_size=study_size,
     )
     path = write_report(inp)
     progress.report(f"report written in {time.perf_counter() - start:.1f} s: {path}")
@@ -255,7 +301,8 @@ def build_report(config: Config | None = None, out_pdf: str | Path = DEFAULT_OUT
                  study: tuple[StudySummary, Mapping[str, RunResult]] | None = None,
                  analysis: VerifyResult | Unavailable | None = None,
                  realtime: RealtimeComparison | Unavailable | None = None, crosscheck_states: int = 50,
-                 controllers=None) -> Path:
+                 controllers=None, studies: Mapping | Unavailable | None = None, claims=None,
+                 study_size: int | None = None) -> Path:
     """Build the report PDF; return its path.
 
     Parameters
@@ -283,8 +330,13 @@ def build_report(config: Config | None = None, out_pdf: str | Path = DEFAULT_OUT
         Random states of the Pinocchio cross-check.
     controllers : sequence of str, optional
         Which controllers the study runs (default all).
+    studies, claims : optional
+        ``None``: run :func:`ospnn.sim.studies.run_studies` (into ``<name>-studies/``, ``study_size``
+        runs per study, None: the shipped sizes) / :func:`ospnn.analysis.claims.compute_claims` here;
+        a mapping of study name -> ``StudyResult`` / a sequence of ``Claim``: use it; an
+        :class:`Unavailable`: its section says so. A failure becomes ``Unavailable``.
     """
     return build_report_with_inputs(config, out_pdf, bench_seconds=bench_seconds, bench_repeats=bench_repeats,
                                     bench_sweep=bench_sweep, bench=bench,
                   study=study, analysis=analysis, realtime=realtime, crosscheck_states=crosscheck_states,
-                  controllers=controllers)[0]
+                  controllers=controllers, studies=studies, claims=claims, study_size=study_size)[0]

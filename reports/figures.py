@@ -11,6 +11,7 @@ import math
 from collections.abc import Mapping
 
 import matplotlib
+import matplotlib.ticker
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -117,5 +118,258 @@ def bench_figure(bench: BenchFigures) -> Figure:
     ax.set_xlabel("wall time per control step (µs)")
     ax.grid(alpha=0.3, axis="x", which="both")
     ax.legend(loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
+# ----------------------------------------------------------------------------- pictures of the report
+
+
+def robot_figure(description, q, scenario) -> Figure:
+    """The robot at ``q`` as a 3-D stick figure (joint origins from the model's placements, m),
+    with the reference circle of ``scenario`` (a :class:`~ospnn.sim.study.StudyScenario`)."""
+    import pinocchio as pin
+
+    pm = description.pin_model
+    data = pm.createData()
+    q = np.asarray(q, dtype=float)
+    pin.forwardKinematics(pm, data, q)
+    pin.updateFramePlacements(pm, data)
+    points = {0: np.zeros(3)}
+    for j in range(1, pm.njoints):
+        points[j] = np.asarray(data.oMi[j].translation)
+    ee = np.asarray(data.oMf[description.frame_id].translation)
+    fig = Figure(figsize=(FIGURE_WIDTH_IN, 3.2))
+    views = ((22, -60),)
+    for k, (elev, azim) in enumerate(views):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        for j in range(1, pm.njoints):
+            a, b = points[pm.parents[j]], points[j]
+            ax.plot(*zip(a, b), color="0.25", lw=2.2, solid_capstyle="round")
+        last = points[pm.njoints - 1]
+        ax.plot(*zip(last, ee), color="0.25", lw=2.2)
+        pts = np.asarray(list(points.values()))
+        ax.scatter(pts[1:, 0], pts[1:, 1], pts[1:, 2], s=14, color="C0", depthshade=False, label="joint origins")
+        ax.scatter(*ee, s=22, color="C3", marker="D", depthshade=False, label=f"frame '{description.frame}'")
+        c = np.asarray(scenario.centre_m, dtype=float)
+        s = np.linspace(0, 2 * np.pi, 200)
+        plane = getattr(scenario, "plane", "xy")
+        i, j2 = ("xyz".index(plane[0]), "xyz".index(plane[1]))
+        circle = np.repeat(c[None, :], len(s), axis=0)
+        circle[:, i] += scenario.radius_m * np.cos(s)
+        circle[:, j2] += scenario.radius_m * np.sin(s)
+        ax.plot(circle[:, 0], circle[:, 1], circle[:, 2], color="C2", lw=1.2, label="reference circle")
+        allp = np.vstack([pts, ee[None, :], circle])
+        mid = (allp.max(0) + allp.min(0)) / 2
+        half = (allp.max(0) - allp.min(0)).max() / 2 * 1.05
+        ax.set_xlim(mid[0] - half, mid[0] + half)
+        ax.set_ylim(mid[1] - half, mid[1] + half)
+        ax.set_zlim(mid[2] - half, mid[2] + half)
+        ax.set_box_aspect((1, 1, 1))
+        ax.view_init(elev=elev, azim=azim)
+        ax.set_xlabel("x (m)", labelpad=-6)
+        ax.set_ylabel("y (m)", labelpad=-6)
+        ax.set_zlabel("z (m)", labelpad=-6)
+        ax.tick_params(pad=-2, labelsize=6)
+        ax.set_title("perspective", loc="left")
+        ax.legend(loc="upper left", fontsize=6.5, bbox_to_anchor=(-0.15, 1.02))
+    # side views as plain projections: x–z and x–y
+    for k, (a, b) in enumerate(((0, 2), (0, 1))):
+        ax = fig.add_subplot(2, 2, 2 * (k + 1))
+        for j in range(1, pm.njoints):
+            p0, p1 = points[pm.parents[j]], points[j]
+            ax.plot([p0[a], p1[a]], [p0[b], p1[b]], color="0.25", lw=2)
+        ax.plot([last[a], ee[a]], [last[b], ee[b]], color="0.25", lw=2)
+        ax.plot(pts[1:, a], pts[1:, b], "o", color="C0", ms=3)
+        ax.plot(ee[a], ee[b], "D", color="C3", ms=3.5)
+        ax.plot(circle[:, a], circle[:, b], color="C2", lw=1.2)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel(f"{'xyz'[a]} (m)", labelpad=1)
+        ax.set_ylabel(f"{'xyz'[b]} (m)", labelpad=1)
+        ax.set_title("side view (x–z)" if k == 0 else "top view (x–y)", loc="left")
+        ax.grid(alpha=0.3)
+    fig.subplots_adjust(left=0.02, right=0.97, bottom=0.1, top=0.93, wspace=0.25, hspace=0.55)
+    return fig
+
+
+def _response(L, omega):
+    import control
+
+    resp = control.frequency_response(L, omega)
+    mag = np.squeeze(np.asarray(resp.magnitude))
+    phase = np.degrees(np.unwrap(np.squeeze(np.asarray(resp.phase))))
+    return mag, phase
+
+
+def bode_figure(loops: Mapping) -> Figure:
+    """Bode plot of the sampled ID loop's open loop L(e^{jωT}) (per axis; label -> LoopMargins),
+    up to the Nyquist frequency, with the gain and phase margins marked."""
+    from ospnn.analysis.linear import open_loop
+
+    fig = Figure(figsize=(FIGURE_WIDTH_IN, 3.4))
+    am, ap = fig.subplots(2, 1, sharex=True)
+    for k, (label, lm) in enumerate(loops.items()):
+        rate = lm.rate_hz
+        top = math.pi * rate if rate else 1e4
+        omega = np.logspace(0, math.log10(top * 0.999), 600)
+        L = open_loop(lm.kp, lm.kv, rate, lm.delay_steps, lm.filter_hz)
+        mag, phase = _response(L, omega)
+        # the loop has a double integrator: phase starts at -180; shift so that it reads in (-360, 0]
+        phase = phase - 360 * np.round((phase[0] + 180) / 360)
+        db = 20 * np.log10(np.maximum(mag, 1e-12))
+        colour = f"C{k}"
+        am.semilogx(omega, db, color=colour, label=label)
+        ap.semilogx(omega, phase, color=colour)
+        cross = np.nonzero(np.diff(np.sign(db)))[0]
+        if len(cross):
+            w = omega[cross[0]]
+            am.plot(w, 0, "o", color=colour, ms=3)
+            if lm.phase_margin_deg is not None:
+                ap.annotate(f"PM {lm.phase_margin_deg:.0f}°", (w, phase[cross[0]]), xytext=(4, 6),
+                            textcoords="offset points", color=colour, fontsize=6.5)
+                ap.plot([w, w], [-180, phase[cross[0]]], color=colour, lw=1.5)
+        pc = np.nonzero(np.diff(np.sign(phase + 180)))[0]
+        pc = [i for i in pc if omega[i] > (omega[cross[0]] if len(cross) else 0)]
+        if pc and lm.gain_margin_db is not None:
+            w = omega[pc[0]]
+            am.plot([w, w], [db[pc[0]], 0], color=colour, lw=1.5)
+            am.annotate(f"GM {lm.gain_margin_db:.1f} dB", (w, db[pc[0]]), xytext=(4, -10),
+                        textcoords="offset points", color=colour, fontsize=6.5)
+    am.axhline(0, color="0.4", lw=0.6)
+    ap.axhline(-180, color="0.4", lw=0.6)
+    am.set_ylabel("|L| (dB)")
+    ap.set_ylabel("phase of L (deg)")
+    ap.set_xlabel("frequency ω (rad/s), up to the Nyquist frequency")
+    am.set_ylim(bottom=max(am.get_ylim()[0], -60))
+    am.grid(alpha=0.3, which="both")
+    ap.grid(alpha=0.3, which="both")
+    am.legend(loc="upper right")
+    fig.tight_layout()
+    return fig
+
+
+def kv_cutoff_figure(kv_limits, configured, kv_limit_realtime_filter=None) -> Figure:
+    """The largest stable Kv (1/s) of the sampled ID loop against the velocity filter's cut-off (Hz)
+    (left) and against the control rate without a filter (right), with the configured values."""
+    fig = Figure(figsize=(FIGURE_WIDTH_IN, 2.5))
+    ac, ar = fig.subplots(1, 2)
+    if kv_limits.vs_cutoff:
+        c, k = zip(*kv_limits.vs_cutoff)
+        ac.loglog(c, k, "o-", ms=3, label=f"Kv limit at {kv_limits.rate_hz:g} Hz")
+    ac.axhline(kv_limits.no_filter_at_rate, color="0.5", ls=":", label="no filter")
+    ac.axhline(configured.kv, color="C3", ls="--", label=f"configured Kv = {configured.kv:g}")
+    if configured.realtime_filter_hz:
+        ac.axvline(configured.realtime_filter_hz, color="C2", ls="--",
+                   label=f"real-time cut-off {configured.realtime_filter_hz:g} Hz")
+        if kv_limit_realtime_filter:
+            ac.plot(configured.realtime_filter_hz, kv_limit_realtime_filter, "s", color="C2", ms=4)
+    ac.set_xlabel("velocity filter cut-off (Hz)")
+    ac.set_ylabel("largest stable Kv (1/s)")
+    ac.grid(alpha=0.3, which="both")
+    ac.legend(fontsize=6)
+    if kv_limits.vs_rate:
+        r, k = zip(*kv_limits.vs_rate)
+        ar.loglog(r, k, "o-", ms=3, color="C1", label="Kv limit, no filter")
+    ar.axhline(configured.kv, color="C3", ls="--", label=f"configured Kv = {configured.kv:g}")
+    ar.axvline(configured.rate_hz, color="0.4", ls=":", label=f"control rate {configured.rate_hz:g} Hz")
+    ar.set_xlabel("control rate (Hz)")
+    ar.set_ylabel("largest stable Kv (1/s)")
+    ar.grid(alpha=0.3, which="both")
+    ar.legend(fontsize=6)
+    fig.tight_layout()
+    return fig
+
+
+def key_figure(table1: Mapping, paper1: Mapping, table2: Mapping | None, paper2: Mapping | None) -> Figure:
+    """The summary's figure: worst-axis maximum error (mm, log) per controller, ours (whole run and
+    last period) beside the paper's, for §4.1 and (when given) §4.2."""
+    panels = [("§4.1 simulation (Table 1)", table1, paper1)]
+    if table2:
+        panels.append(("§4.2 real time (Table 2)", table2, paper2 or {}))
+    fig = Figure(figsize=(FIGURE_WIDTH_IN, 2.0))
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    for ax, (title, ours, paper) in zip(axes, panels):
+        ids = [c for c in CONTROLLERS if c in ours]
+        x = np.arange(len(ids))
+        series = [("ours, whole run", [ours[c].max_abs_error_mm.largest() for c in ids], "C0"),
+                  ("ours, last period", [ours[c].steady_max_abs_error_mm.largest() for c in ids], "C9"),
+                  ("paper", [paper[c].largest() if c in paper else np.nan for c in ids], "0.55")]
+        w = 0.27
+        finite = [v for _, vals, _ in series for v in vals if np.isfinite(v) and v > 0]
+        bottom = 10 ** math.floor(math.log10(min(finite)) - 0.3) if finite else 0.1
+        for k, (label, vals, colour) in enumerate(series):
+            ax.bar(x + (k - 1) * w, np.asarray(vals) - bottom, bottom=bottom, width=w, color=colour, label=label)
+            for xi, v in zip(x + (k - 1) * w, vals):
+                if np.isfinite(v):
+                    ax.text(xi, v, f"{v:.2g}", ha="center", va="bottom", fontsize=5.5)
+        ax.set_yscale("log")
+        ax.set_ylim(bottom, max(finite) * 2.5 if finite else 1)
+        ax.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.set_xticks(x, [CONTROLLER_NAMES[c] for c in ids])
+        ax.set_ylabel("worst-axis max |error| (mm)")
+        ax.set_title(title, loc="left")
+        ax.grid(alpha=0.3, axis="y", which="both")
+    axes[0].legend(fontsize=6.5, loc="upper left")
+    fig.tight_layout()
+    return fig
+
+
+def peers_figure(bench: BenchFigures) -> Figure:
+    """Wall time per control period (µs, log): ospnn's compiled loop, the Python reference and, when
+    measured, the MuJoCo peer (same ID controller), against the real-time budget."""
+    labels, values, colours = [], [], []
+    for c, m in bench.controllers.items():
+        labels.append(f"{CONTROLLER_NAMES[c]}: ospnn compiled")
+        values.append(m.compiled_us_per_step)
+        colours.append("C0")
+        labels.append(f"{CONTROLLER_NAMES[c]}: Python + Pinocchio")
+        values.append(m.python_us_per_step)
+        colours.append("C1")
+    for name, p in bench.peers.items():
+        if p.us_per_period is not None:
+            labels.append(f"inverse dynamics: {name} peer")
+            values.append(p.us_per_period)
+            colours.append("C4")
+    budget = 1e6 / bench.control_rate_hz
+    fig = Figure(figsize=(FIGURE_WIDTH_IN, 0.8 + 0.24 * len(labels)))
+    ax = fig.subplots()
+    y = np.arange(len(labels))
+    ax.barh(y, values, color=colours)
+    for yi, v in zip(y, values):
+        ax.text(v, yi, f" {v:.3g}", va="center", fontsize=6.5)
+    ax.axvline(budget, color="C3", ls="--", label=f"real-time budget {budget:g} µs")
+    ax.set_xscale("log")
+    ax.set_yticks(y, labels)
+    ax.invert_yaxis()
+    ax.set_xlabel("wall time per control period (µs)")
+    ax.grid(alpha=0.3, axis="x", which="both")
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
+def realtime_bars_figure(rt) -> Figure:
+    """Worst-axis last-period maximum error (mm, log) per velocity estimator (groups) and controller
+    (bars); hatched bars: runs that stopped early."""
+    names = list(rt.estimators)
+    fig = Figure(figsize=(FIGURE_WIDTH_IN, 2.4))
+    ax = fig.subplots()
+    ids = [c for c in CONTROLLERS if any(c in rt.estimators[e].controllers for e in names)]
+    w = 0.8 / max(len(ids), 1)
+    for k, c in enumerate(ids):
+        for i, est in enumerate(names):
+            m = rt.estimators[est].controllers.get(c)
+            if m is None:
+                continue
+            v = m.steady_max_abs_error_mm.largest()
+            ax.bar(i + (k - (len(ids) - 1) / 2) * w, v, width=w * 0.95, color=f"C{CONTROLLERS.index(c)}",
+                   hatch="///" if m.diverged else None, edgecolor="white" if not m.diverged else "k", lw=0.3,
+                   label=CONTROLLER_NAMES[c] if i == 0 else None)
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.set_xticks(range(len(names)), [n.replace(", ", ",\n") for n in names])
+    ax.set_ylabel("worst-axis max |error|, last period (mm)")
+    ax.grid(alpha=0.3, axis="y", which="both")
+    ax.legend(ncol=3, fontsize=6.5)
     fig.tight_layout()
     return fig

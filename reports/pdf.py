@@ -15,10 +15,12 @@ the figures and the text share one typeface).
 from __future__ import annotations
 
 import io
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 from pypdf import PdfReader, PdfWriter, Transformation
 from reportlab.lib import colors
 from reportlab.lib.enums import TA_CENTER
@@ -73,16 +75,23 @@ def styles() -> dict[str, ParagraphStyle]:
         "small": ParagraphStyle("small", parent=base, fontSize=8, leading=10.5),
         "caption": ParagraphStyle("caption", parent=base, fontSize=8.5, leading=11, spaceBefore=3,
                                   spaceAfter=10, textColor=colors.HexColor("#333333")),
-        "title": ParagraphStyle("title", parent=base, fontName=FONT_BOLD, fontSize=19, leading=24,
-                                alignment=TA_CENTER, spaceAfter=8),
-        "subtitle": ParagraphStyle("subtitle", parent=base, fontSize=11, leading=15, alignment=TA_CENTER,
-                                   spaceAfter=14),
+        "title": ParagraphStyle("title", parent=base, fontName=FONT_BOLD, fontSize=15, leading=19,
+                                alignment=TA_CENTER, spaceAfter=4),
+        "subtitle": ParagraphStyle("subtitle", parent=base, fontSize=9, leading=12, alignment=TA_CENTER,
+                                   spaceAfter=6),
         "H1": ParagraphStyle("H1", parent=base, fontName=FONT_BOLD, fontSize=14, leading=18,
                              spaceBefore=12, spaceAfter=6, keepWithNext=1),
         "contents": ParagraphStyle("contents", parent=base, fontName=FONT_BOLD, fontSize=11, leading=14,
                                    spaceBefore=9, spaceAfter=4),
         "H2": ParagraphStyle("H2", parent=base, fontName=FONT_BOLD, fontSize=11, leading=14,
                              spaceBefore=9, spaceAfter=4, keepWithNext=1),
+        "H2A": ParagraphStyle("H2A", parent=base, fontName=FONT_BOLD, fontSize=11, leading=14,
+                              spaceBefore=9, spaceAfter=4, keepWithNext=1),
+        "H3": ParagraphStyle("H3", parent=base, fontName=FONT_BOLD, fontSize=9.5, leading=12,
+                             spaceBefore=6, spaceAfter=3, keepWithNext=1),
+        "answer": ParagraphStyle("answer", parent=base, fontSize=9.5, leading=13, leftIndent=6,
+                                 borderColor=colors.HexColor("#3b6ea5"), borderWidth=0, borderPadding=(3, 4, 3, 6),
+                                 backColor=colors.HexColor("#eef3f9"), spaceBefore=2, spaceAfter=8),
         "notice": ParagraphStyle("notice", parent=base, backColor=colors.HexColor("#fff4e0"),
                                  borderColor=colors.HexColor("#e0a040"), borderWidth=0.6,
                                  borderPadding=5, spaceBefore=6, spaceAfter=10),
@@ -281,14 +290,16 @@ class ReportDoc(BaseDocTemplate):
         self._heading_count = 0
 
     def afterFlowable(self, flowable):
-        if isinstance(flowable, Paragraph) and flowable.style.name in ("H1", "H2"):
+        # H2A: a subsection in the PDF outline but not in the printed contents (the appendix's)
+        if isinstance(flowable, Paragraph) and flowable.style.name in ("H1", "H2", "H2A"):
             level = 0 if flowable.style.name == "H1" else 1
             text = flowable.getPlainText()
             self._heading_count += 1
             key = f"h{self._heading_count}"
             self.canv.bookmarkPage(key)
-            self.canv.addOutlineEntry(text, key, level=level, closed=False)
-            self.notify("TOCEntry", (level, text, self.page, key))
+            self.canv.addOutlineEntry(text, key, level=level, closed=flowable.style.name == "H2A")
+            if flowable.style.name != "H2A":
+                self.notify("TOCEntry", (level, text, self.page, key))
 
 
 def contents() -> TableOfContents:
@@ -327,3 +338,22 @@ def render(story: list, out_pdf: Path, store: FigureStore, *, title: str, footer
 
 def spacer(h: float = 6) -> Spacer:
     return Spacer(1, h)
+
+
+def num(v, sig: int = 3) -> str:
+    """A number to ``sig`` significant figures (fixed notation from 1e-3 to 1e6, else scientific)."""
+    if v is None:
+        return "–"
+    if isinstance(v, (bool, np.bool_)):
+        return "yes" if v else "no"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    v = float(v)
+    if not math.isfinite(v):
+        return "∞" if v > 0 else ("−∞" if v < 0 else "–")
+    if v == 0:
+        return "0"
+    if 1e-3 <= abs(v) < 1e6:
+        digits = max(sig - 1 - int(math.floor(math.log10(abs(v)))), 0)
+        return f"{round(v, digits):.{digits}f}"
+    return f"{v:.{sig - 1}e}"

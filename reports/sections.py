@@ -14,35 +14,24 @@ from numbers import Real
 import numpy as np
 import pinocchio as pin
 from reportlab.lib.units import cm
-from reportlab.platypus import KeepTogether, PageBreak
+from reportlab.platypus import KeepTogether, PageBreak, Paragraph
 
 from ospnn.reports import figures as rfig
 from ospnn.reports.discussion import discussion
 from ospnn.reports.inputs import Unavailable
 from ospnn.reports.pdf import (
-    TEXT_WIDTH, FigureStore, _escape, bullet, contents, figure_block, not_available, para, plain, spacer, table,
+    TEXT_WIDTH, FigureStore, _escape, contents, figure_block, not_available, num, para, plain, spacer, styles, table,
 )
-from ospnn.sim.metrics import AXES, PAPER_TABLE2, AxisErrors, RunMetrics
+from ospnn.sim.metrics import AXES, AxisErrors, RunMetrics
 from ospnn.symbolic.problem import CONTROLLER_NAMES, CONTROLLERS
 
 
 def fmt(v, digits: int = 4) -> str:
     """A value as table text: numbers to ``digits`` significant digits, arrays summarised."""
-    if v is None:
-        return "–"
-    if isinstance(v, (bool, np.bool_)):
-        return "yes" if v else "no"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    if isinstance(v, Real):
-        v = float(v)
-        if not math.isfinite(v):
-            return str(v)
-        if v == 0:
-            return "0"
-        if 1e-3 <= abs(v) < 1e5:
-            return f"{v:.{digits}g}"
-        return f"{v:.{max(digits - 1, 1)}e}"
+    if v is None or isinstance(v, (Real, np.bool_)):
+        text = num(v, digits)
+        # a table of raw values: no trailing zeros (21.25, not 21.2500)
+        return text.rstrip("0").rstrip(".") if "." in text and "e" not in text else text
     if isinstance(v, np.ndarray):
         v = v.tolist()
     if isinstance(v, (list, tuple)):
@@ -107,40 +96,6 @@ def _ctrls(controllers: Mapping) -> list[str]:
     return [c for c in CONTROLLERS if c in controllers]
 
 
-# ----------------------------------------------------------------------------- 1. title
-
-
-def title_section(inp) -> list:
-    cfg = inp.config
-    out = [
-        spacer(30),
-        para("Operational-space NN adaptive motion control of the PUMA 560", "title"),
-        plain("ospnn reproduction of “Operational space NN adaptive motion control”, "
-              "17th IFAC World Congress, Seoul, 2008", "subtitle"),
-        plain(f"Built {inp.date}", "subtitle"),
-        para("Contents", "contents"),
-        contents(),
-        PageBreak(),
-        para("1 Build: versions and configuration", "H1"),
-        para("1.1 Versions", "H2"),
-        kv_table(list(inp.versions.items()), ("component", "version")),
-        para("1.2 Configuration", "H2"),
-        plain(f"Configuration hash (Config.digest): {cfg.digest()}. The full resolved configuration is stored "
-              f"beside this PDF as {inp.paths['config'].name} (TOML, loadable with --config; absolute path "
-              f"{inp.paths['config']}); every number in this report is also in {inp.paths['data'].name}, and the "
-              f"simulation logs are in {inp.paths['simulate'].name}/."),
-    ]
-    diffs = inp.config_diffs
-    if diffs:
-        out.append(plain("Values that differ from the defaults:"))
-        out.append(kv_table(diffs, ("key", "value (default)"), (0.5, 0.5)))
-    else:
-        out.append(plain("The configuration is the default one (ospnn's scenario: the paper gives no gains, "
-                         "rates or network sizes)."))
-    return out
-
-
-
 # ----------------------------------------------------------------------------- 2. model
 
 NEGLIGIBLE = 1e-12
@@ -203,120 +158,6 @@ def parameter_tables(description) -> list:
     return out
 
 
-def model_section(inp) -> list:
-    s = inp.model_summary
-    out = [para("2 The model", "H1")]
-    out.append(plain(f"Robot {s['robot']} from {s['urdf']}, end-effector frame '{s['frame']}', "
-                     f"nq = nv = {s['nv']}. Dynamics are Pinocchio's own algorithms evaluated on CasADi SX symbols."))
-    out.append(para("2.1 Parameters", "H2"))
-    out += parameter_tables(inp.description)
-    fr = inp.config.friction
-    out.append(plain(f"Project assumptions (not in the published set): stiction τ_sti = {fr.stiction_ratio:g} × "
-                     f"Coulomb, Stribeck velocity {fr.stribeck_velocity:g} rad/s, sgn smoothed as "
-                     f"tanh(q̇ / {fr.sign_smoothing_velocity:g} rad/s); friction in the plant: "
-                     f"{'yes' if fr.enabled else 'no'}."))
-    out.append(para("2.2 Derivation", "H2"))
-    t = s["timings_s"]
-    nb = s["native_build"]
-    out.append(KeepTogether([
-        table([["Function", "SX instructions"]], [[k, str(v)] for k, v in s["instructions"].items()],
-              col_widths=[5 * cm, 4 * cm]),
-    ]))
-    out.append(spacer())
-    out.append(kv_table([
-        ("load_model in this run (s)", t["load_model"]),
-        ("model cache", s["cache"]["status"]),
-        ("joint-space Functions (s, when derived)", t["joint_space_functions"]),
-        ("operational-space build (s)", t["operational_build"]),
-        ("native component build (s, when built)", t["native_build"]),
-        ("native build peak compiler memory (MiB)", nb["peak_compiler_rss_mib"]),
-        ("native build parallel jobs", nb["jobs"]),
-        *((f"native component built against {k}", v) for k, v in nb["versions"].items()),
-    ], ("derivation fact", "value")))
-    cc = inp.crosscheck
-    out.append(para("2.3 Cross-checks against Pinocchio numerics", "H2"))
-    out.append(plain(f"{cc['states']} seeded random states (seed {cc['seed']}: q uniform within the joint limits, "
-                     "q̇ in ±2 rad/s, q̈ in ±5 rad/s², τ in ±30 N m), each symbolic Function evaluated numerically "
-                     "against Pinocchio's numeric algorithm on the same model (armature set). Operational terms use "
-                     "the states with cond(J) within the model's limit."))
-    rows = [[k, q["meaning"], str(q["states_used"]), f"{q['max_abs_error']:.2e}", fmt(q["max_abs_reference"], 3),
-             f"{q['max_rel_error']:.2e}"] for k, q in cc["quantities"].items()]
-    out.append(table([["term", "Pinocchio reference, unit", "states", "max abs error", "max |reference|",
-                       "max rel error"]], rows, numeric_from=2, wrap_text=True,
-                     col_widths=[1.2 * cm, 6.4 * cm, 1.3 * cm, 2.3 * cm, 2.2 * cm, 2.3 * cm]))
-    worst = max(cc["quantities"].items(), key=lambda kv: kv[1]["max_rel_error"])
-    out.append(plain(f"Largest relative error: {worst[0]}, {worst[1]['max_rel_error']:.2e}."))
-    return out
-
-
-# ----------------------------------------------------------------------------- 3. analysis
-
-LYAPUNOV_MEANING = {
-    "ZM": "bound on the ideal weights ‖Z‖ ≤ Z_M",
-    "wM": "bound on the whole error ‖w‖ ≤ w_M (37)",
-    "Kv_m": "smallest eigenvalue of Kv",
-    "kappa": "e-modification gain κ",
-    "br": "b_r = (w_M + κ Z_M²/4) / Kv,m (56)",
-    "bZ": "b_Z̃ = sqrt(w_M/κ + Z_M²/4) + Z_M/2 (57)",
-    "fraction_r_within_br": "fraction of samples with ‖r‖ ≤ b_r",
-    "fraction_Z_within_bZ": "fraction of samples with ‖Z̃‖ ≤ b_Z̃",
-    "fraction_Vdot_negative_outside": "fraction of samples outside the bound with V̇ < 0",
-}
-
-
-def analysis_section(inp, store: FigureStore) -> list:
-    out = [para("3 Property verification and Lyapunov bounds", "H1")]
-    res = inp.analysis
-    if isinstance(res, Unavailable):
-        out.append(not_available(res.reason))
-        return out
-    out.append(para("3.1 Properties P1–P4", "H2"))
-    region = res.region
-    out.append(plain(f"Region '{region.name}': {region.note}"))
-    out += generic(flatten({k: v for k, v in region.to_dict().items() if k not in ("name", "note")}),
-                   ("region", "value"))
-    rows = []
-    extra = []
-    for name, check in res.properties.items():
-        items = flatten({k: x for k, x in check.to_dict().items() if k != "holds"})
-        detail = "; ".join(f"{k} = {fmt(x)}" for k, x in items if not _records(x))
-        extra += [(f"{name}: {k}", x) for k, x in items if _records(x)]
-        rows.append([name, fmt(check.holds), detail])
-    out.append(table([["property", "holds", "evidence"]], rows, numeric_from=1, wrap_text=True,
-                     col_widths=[2.2 * cm, 1.6 * cm, TEXT_WIDTH - 3.8 * cm]))
-    out.append(spacer())
-    for name, recs in extra:
-        out += records_table(name, list(recs))
-    out.append(para("3.2 Lyapunov bounds (55)–(57)", "H2"))
-    ly = res.lyapunov
-    flat = flatten(ly.to_dict())
-    notes = [(k, v) for k, v in flat if isinstance(v, str) and len(v) > 24]
-    scalars = [(k, v) for k, v in flat if (k, v) not in notes and not _records(v)]
-    rows = [[k, LYAPUNOV_MEANING.get(k, ""), fmt(v)] for k, v in scalars]
-    out.append(table([["quantity", "meaning", "value"]], rows, numeric_from=2, wrap_text=True,
-                     col_widths=[5.6 * cm, TEXT_WIDTH - 8.6 * cm, 3 * cm]))
-    for k, v in notes:
-        out.append(plain(f"{k}: {v}", "small"))
-    for k, v in flat:
-        if _records(v):
-            out += records_table(k, list(v))
-    nn = inp.runs.get("nn")
-    if nn is not None or res.signals is not None:
-        caption = (("‖r‖ of the verification's NN run" if res.signals is not None else "‖r‖ of this report's NN run")
-                   + " against b_r (left, log scale); right: "
-                   + ("‖Z̃‖ = ‖Z − Ẑ‖ with the fitted ideal weights, against b_Z̃." if res.signals is not None else
-                      "the estimate ‖Ẑ‖ and the upper bound ‖Z̃‖ ≤ Z_M + ‖Ẑ‖ against b_Z̃ "
-                      "(the analysis returned no ‖Z̃‖ series)."))
-        out.append(figure_block(store, "bounds", rfig.bounds_figure(nn, ly, res.signals),
-                                f"<b>Figure 3.1.</b> {caption}"))
-    out.append(para("3.3 Linear analysis", "H2"))
-    out += generic(flatten(res.linear.to_dict()))
-    out.append(para("3.4 Further results of the verification", "H2"))
-    out += generic(flatten({"samples": res.samples, "seed": res.seed, "optimiser_starts": res.optimiser_starts,
-                            "holds": res.holds, "failures": list(res.failures)}))
-    return out
-
-
 # ----------------------------------------------------------------------------- 4. simulation
 
 
@@ -373,153 +214,788 @@ def detail_table(controllers: Mapping[str, RunMetrics], velocity: bool = False) 
     return table([head], rows, wrap_text=False, font_size=7.5)
 
 
+# ----------------------------------------------------------------------------- small helpers
+
+ROBOT_NAMES = {"puma560": "PUMA 560", "ur5": "UR5", "panda": "Franka Panda"}
+STUDY_ORDER = ("payload", "model-error", "matched-gains", "ablation", "seeds", "friction-input", "realtime")
+"""The studies in report order (:data:`ospnn.sim.studies.STUDIES`; kept here so the report needs no sim import
+to lay out a section whose input is missing)."""
+
+
+def robot_name(inp) -> str:
+    name = inp.model_summary.get("robot", inp.config.model.robot)
+    return ROBOT_NAMES.get(str(name), str(name))
+
+
+def pct(v) -> str:
+    return "–" if v is None else f"{100 * float(v):.1f} %"
+
+
+def answer(text: str):
+    """The one- or two-sentence answer a section opens with (literal text)."""
+    return plain(text, "answer")
+
+
+def caption(label: str, text: str):
+    """A caption: bold label, then literal text."""
+    return para(f"<b>{_escape(label)}</b> {_escape(text)}", "caption")
+
+
+def _avail(x):
+    return None if isinstance(x, Unavailable) else x
+
+
+def _worst(m: RunMetrics, whole: bool = False) -> tuple[float, str]:
+    errs = m.max_abs_error_mm if whole else m.steady_max_abs_error_mm
+    a = max(AXES, key=lambda k: errs[k])
+    return errs[a], a
+
+
+def main_estimator(rt) -> str | None:
+    """The §4.2 estimator of the summary: the paper's (backward difference and low-pass) when present."""
+    if rt is None or not rt.estimators:
+        return None
+    return "diff-lpf" if "diff-lpf" in rt.estimators else next(iter(rt.estimators))
+
+
+def retuned_gains_line(config, observer_config) -> str:
+    """How the observer scenario's NN gains differ from §4.1's, in one line."""
+    a, b = config.controllers.nn, observer_config.controllers.nn
+    parts = []
+    for name, label in (("F", "F"), ("G", "G"), ("kappa", "κ"), ("kv", "Kv"), ("lam", "Λ"), ("lam_i", "Λi")):
+        x, y = np.atleast_1d(np.asarray(getattr(a, name), float)), np.atleast_1d(np.asarray(getattr(b, name), float))
+        if x.shape != y.shape or np.allclose(x, y):
+            continue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = y / x
+        changed = np.isfinite(r) & ~np.isclose(r, 1)
+        if not changed.any():
+            continue
+        r = r[changed]
+        lo, hi = float(r.min()), float(r.max())
+        where = "" if changed.all() else f" on {int(changed.sum())} of {len(changed)} entries"
+        if abs(hi / lo - 1) < 0.02:
+            parts.append((f"{label} {1 / lo:.2g}× lower" if lo < 1 else f"{label} {lo:.2g}× higher") + where)
+        else:
+            parts.append(f"{label} ×{lo:.2g}–{hi:.2g}{where}")
+    return ", ".join(parts) if parts else "the §4.1 gains"
+
+
+# ----------------------------------------------------------------------------- summary
+
+
+VERDICT = {True: ("holds", "#1a7f37"), False: ("fails", "#c62828"), None: ("undecided", "#8a6d00")}
+
+
+def claims_table(claims) -> object:
+    from reportlab.lib.styles import ParagraphStyle
+
+    cell = ParagraphStyle("claimcell", parent=styles()["cell"], fontSize=7.2, leading=8.8)
+    rows = []
+    for c in claims:
+        text, colour = VERDICT[c.holds]
+        rows.append([Paragraph(_escape(c.claim), cell), Paragraph(_escape(c.source), cell),
+                     Paragraph(_escape(c.criterion), cell), Paragraph(_escape(c.value), cell),
+                     Paragraph(f'<font color="{colour}"><b>{text}</b></font>', cell)])
+    widths = [0.27, 0.105, 0.29, 0.22, 0.115]
+    return table([["claim", "source", "criterion", "our figure", "verdict"]], rows,
+                 col_widths=[TEXT_WIDTH * w for w in widths], numeric_from=5)
+
+
+def summary_section(inp, store: FigureStore) -> list:
+    st = inp.study
+    sc = st.scenario
+    cfg = inp.config
+    rt = _avail(inp.realtime)
+    robot = robot_name(inp)
+    out = [
+        para(f"Operational-space NN adaptive motion control of the {_escape(robot)}", "title"),
+        plain("ospnn reproduction of “Operational space NN adaptive motion control” (17th IFAC World Congress, "
+              f"Seoul, 2008) · built {inp.date} · configuration {cfg.digest()}", "subtitle"),
+        para("Summary", "H1"),
+    ]
+    ran = [f"the §4.1 simulation ({len(st.controllers)} controllers)"]
+    if rt is not None:
+        ran.append(f"the §4.2 real-time emulation ({len(rt.estimators)} velocity estimators)")
+    studies = _avail(inp.studies)
+    if studies:
+        ran.append(f"{len(studies)} studies ({sum(len(s.frame) for s in studies.values())} runs)")
+    if _avail(inp.analysis) is not None:
+        ran.append("the verification of P1–P4 and the Lyapunov bounds")
+    out.append(plain(
+        f"Reproduced: the paper's circle tracking task on the {robot} ({inp.model_summary['nv']} joints, frame "
+        f"'{inp.model_summary['frame']}'): a {sc.radius_m * 100:g} cm circle in the {sc.plane} plane every "
+        f"{sc.period_s:g} s at constant orientation, tracked by inverse dynamics, PD + gravity and the NN adaptive "
+        f"controller in operational space. This report ran {', '.join(ran)}. Our scenario: choices the paper leaves "
+        f"open (gains, rates, network sizes, friction details, sensing) are ospnn's, listed in Appendix A.2."))
+    out.append(KeepTogether([
+        para("Table S1. §4.1 simulation against the paper's Table 1", "H3"),
+        vs_paper_table(st.controllers, st.paper_table1_mm),
+        caption("Table S1.", "Maximum absolute position error per axis (mm): ours over the whole run, ours over "
+                "the last full period, and the paper's Table 1; bold: our smallest per axis (whole run)."
+                + _plain_note(st.controllers)),
+    ]))
+    est = main_estimator(rt)
+    if est is not None and rt.estimators[est].controllers:
+        out.append(KeepTogether([
+            para(f"Table S2. §4.2 real time ({_escape(est)}) against the paper's Table 2", "H3"),
+            vs_paper_table(rt.estimators[est].controllers, rt.paper_table2_mm),
+            caption("Table S2.", f"Maximum absolute position error per axis (mm) with velocity from {est} "
+                    "(backward difference and low-pass filter, as on the paper's robot), ours (whole run, last "
+                    "period) beside the paper's Table 2 (measured on the real PUMA 560). Every estimator: §7."
+                    + _plain_note(rt.estimators[est].controllers)),
+        ]))
+    else:
+        reason = inp.realtime.reason if isinstance(inp.realtime, Unavailable) else "no estimator results"
+        out.append(not_available(f"Table S2 (§4.2): {reason}"))
+    rt_table = rt.estimators[est].controllers if est is not None else None
+    out.append(figure_block(store, "key", rfig.key_figure(st.controllers, st.paper_table1_mm, rt_table,
+                                                          rt.paper_table2_mm if rt is not None else None),
+                            "<b>Figure S1.</b> Worst-axis maximum position error (mm, log scale) per controller: "
+                            "ours over the whole run and in the last period, beside the paper's, for the §4.1 "
+                            "simulation and the §4.2 real-time setting."))
+    claims = inp.claims
+    if isinstance(claims, Unavailable):
+        out.append(not_available(f"claims table: {claims.reason}"))
+    elif claims:
+        held = sum(c.holds is True for c in claims)
+        failed = sum(c.holds is False for c in claims)
+        out.append(KeepTogether([
+            para("Table S3. The paper's claims, checked", "H3"),
+            claims_table(claims),
+            caption("Table S3.", f"Each claim with its source, the criterion we test it by and our figure: "
+                    f"{held} hold, {failed} fail, {len(claims) - held - failed} undecided."),
+        ]))
+    else:
+        out.append(not_available("claims table: no claims were computed"))
+    return out
+
+
+def _stopped_note(rt) -> str:
+    notes = [f"{CONTROLLER_NAMES.get(c, c)} with {est} at t = {m.t_end_s:.3f} s: {m.detail or m.status}"
+             for est, entry in rt.estimators.items() for c, m in entry.controllers.items() if m.diverged]
+    return (" † Stopped early, values up to the stop: " + "; ".join(notes) + ".") if notes else ""
+
+
+def _plain_note(controllers) -> str:
+    return diverged_note(controllers).replace("&amp;", "&").replace("&lt;", "<").replace("&gt;", ">")
+
+
+# ----------------------------------------------------------------------------- 1. model
+
+
+def model_section(inp, store: FigureStore) -> list:
+    s = inp.model_summary
+    cc = inp.crosscheck
+    worst = max(cc["quantities"].items(), key=lambda kv: kv[1]["max_rel_error"])
+    out = [para("1 The model", "H1")]
+    out.append(answer(
+        f"The symbolic model of the {robot_name(inp)} (Pinocchio's algorithms on CasADi symbols) equals Pinocchio's "
+        f"numerics on {cc['states']} random states to a relative error of {worst[1]['max_rel_error']:.1e} at worst "
+        f"({worst[0]}): the controllers and the plant use the exact rigid-body model."))
+    q = inp.config.trajectory.centre_configuration
+    out.append(figure_block(store, "robot", rfig.robot_figure(inp.description, q, inp.study.scenario),
+                            f"<b>Figure 1.1.</b> The {_escape(robot_name(inp))} at its nominal pose q = "
+                            f"({', '.join(f'{math.degrees(x):.0f}' for x in q)})° as a stick figure through the joint "
+                            f"origins (from the model's placements, m), with the reference circle "
+                            f"(radius {inp.study.scenario.radius_m:g} m, {inp.study.scenario.plane} plane)."))
+    names = list(cc["quantities"])
+    out.append(KeepTogether([
+        table([["term", *names]],
+              [["max rel. error", *(f"{cc['quantities'][k]['max_rel_error']:.0e}" for k in names)]],
+              numeric_from=1, font_size=7.5),
+        caption("Table 1.1.", f"Largest relative error of each symbolic term against Pinocchio's numeric algorithm "
+                f"(dimensionless, {cc['states']} seeded states; references and units: Appendix A.5)."),
+    ]))
+    fr = inp.config.friction
+    out.append(plain(
+        f"Friction (6) per joint: viscous and asymmetric Coulomb from the published drive data; our assumptions: "
+        f"stiction {fr.stiction_ratio:g} × Coulomb, Stribeck velocity {fr.stribeck_velocity:g} rad/s, sgn smoothed "
+        f"as tanh(q̇ / {fr.sign_smoothing_velocity:g} rad/s); in the plant: {'yes' if fr.enabled else 'no'}. "
+        "Parameter tables, expression sizes and timings: Appendix A.3–A.4."))
+    return out
+
+
+# ----------------------------------------------------------------------------- 2. properties
+
+PROPERTY_STATEMENTS = {
+    "P1": "Mx(q) symmetric positive definite, Mm ≤ λ(Mx) ≤ MM (7)",
+    "P2": "Ṁx − 2Bx skew-symmetric (9)",
+    "P3": "friction bounded by τvis,M, τcou,M, τsti,M (10)–(12)",
+    "P4": "‖gx(q)‖ ≤ gM where J is regular (13)",
+}
+PROPERTY_FIGURES = {
+    "P1": (("Mm", "Mm", ""), ("MM", "MM", "")),
+    "P2": (("max_skew_residual", "largest skew residual", ""),),
+    "P3": (("max_ratio_viscous", "viscous / bound", ""), ("max_ratio_coulomb", "Coulomb / bound", "")),
+    "P4": (("gM", "gM", " N"), ("max_condition_J", "max cond(J)", "")),
+}
+
+
+def properties_section(inp) -> list:
+    out = [para("2 Properties P1–P4", "H1")]
+    res = _avail(inp.analysis)
+    if res is None:
+        out.append(not_available(inp.analysis.reason))
+        return out
+    held = [p for p, v in res.properties.items() if v.holds]
+    failed = [p for p, v in res.properties.items() if not v.holds]
+    text = (f"{', '.join(held) or 'None'} hold over the region '{res.region.name}'" +
+            (f"; {', '.join(failed)} fail ({'; '.join(res.failures)})." if failed else
+             ": the structural properties the proof rests on are true of this model where it operates."))
+    out.append(answer(text))
+    rows = []
+    for name, check in res.properties.items():
+        d = check.to_dict()
+        figs = "; ".join(f"{label} = {num(d[k])}{unit}" for k, label, unit in PROPERTY_FIGURES.get(name, ())
+                         if k in d and isinstance(d[k], Real))
+        text, colour = VERDICT[bool(check.holds)]
+        rows.append([name, Paragraph(_escape(PROPERTY_STATEMENTS.get(name, "")), styles()["cell"]),
+                     Paragraph(f'<font color="{colour}"><b>{text}</b></font>', styles()["cell"]),
+                     Paragraph(_escape(figs or (check.failure or "")), styles()["cell"])])
+    out.append(KeepTogether([
+        table([["property", "statement", "verdict", "key figures (Mx in kg, kg m²; gx in N, N m)"]], rows,
+              col_widths=[2.0 * cm, 6.2 * cm, 1.8 * cm, TEXT_WIDTH - 10.0 * cm], numeric_from=4),
+        caption("Table 2.1.", f"P1–P4 over the region '{res.region.name}' ({res.samples} samples, "
+                f"{res.optimiser_starts} optimiser starts): {res.region.note}. Every figure and where it "
+                "was found: Appendix A.6."),
+    ]))
+    return out
+
+
+# ----------------------------------------------------------------------------- 3. Lyapunov
+
+LYAPUNOV_ROWS = (
+    ("ZM", "bound on the ideal weights ‖Z‖ ≤ Z_M (from the fit)", "–"),
+    ("wM", "bound on the whole error ‖w‖ ≤ w_M (37), along the run", "N, N m"),
+    ("Kv_m", "smallest eigenvalue of Kv", "1/s"),
+    ("kappa", "e-modification gain κ", "–"),
+    ("br", "b_r = (w_M + κ Z_M²/4) / Kv,m (56)", "m/s, rad/s"),
+    ("bZ", "b_Z̃ = sqrt(w_M/κ + Z_M²/4) + Z_M/2 (57)", "–"),
+    ("max_r_norm_post_transient", "largest ‖r‖ after the transient", "m/s, rad/s"),
+    ("max_Z_tilde_norm", "largest ‖Z̃‖ along the run", "–"),
+)
+LYAPUNOV_FRACTIONS = (
+    ("fraction_r_within_br", "samples with ‖r‖ ≤ b_r (after the transient)"),
+    ("fraction_Z_within_bZ", "samples with ‖Z̃‖ ≤ b_Z̃ (after the transient)"),
+    ("fraction_Vdot_negative_outside", "samples outside the bound set with V̇ < 0"),
+    ("fraction_Vdot_negative_all", "all samples with V̇ < 0"),
+    ("fraction_run_in_region", "run samples inside the verification region"),
+)
+
+
+def _ly(ly, *names):
+    """A Lyapunov figure by any of its names (attribute first, then the record), or None."""
+    for n in names:
+        v = getattr(ly, n, None)
+        if v is None:
+            v = ly.detail.get(n) if isinstance(getattr(ly, "detail", None), Mapping) else None
+        if v is not None:
+            return v
+    return None
+
+
+def _tightness(ly) -> float | None:
+    ratio = _ly(ly, "br_over_max_r")
+    if ratio is None and ly.max_r_norm_post_transient and math.isfinite(ly.br):
+        ratio = ly.br / ly.max_r_norm_post_transient
+    return None if ratio is None else float(ratio)
+
+
+def _lyapunov_known() -> set[str]:
+    return {k for k, _, _ in LYAPUNOV_ROWS} | {k for k, _ in LYAPUNOV_FRACTIONS} | {
+        "fit_residuals", "br_over_max_r", "transient_s", "samples_outside", "fit", "plain_fit", "tightest_bZ_fit",
+        "family", "constructed_states"}
+
+
+def lyapunov_section(inp, store: FigureStore) -> list:
+    out = [para("3 Lyapunov bounds (55)–(57) and how tight they are", "H1")]
+    res = _avail(inp.analysis)
+    if res is None:
+        out.append(not_available(inp.analysis.reason))
+        return out
+    ly = res.lyapunov
+    ratio = _tightness(ly)
+    text = (f"The ultimate bound b_r = {num(ly.br)} holds for {pct(ly.fraction_r_within_br)} of the samples "
+            f"after the transient")
+    if ratio is not None:
+        text += f", but the largest ‖r‖ is {num(ly.max_r_norm_post_transient)}: the bound is {num(ratio, 2)}× too " \
+                "large to say anything about tracking accuracy"
+    text += f"; b_Z̃ = {num(ly.bZ)} holds for {pct(ly.fraction_Z_within_bZ)}."
+    fit, plain_fit, family = getattr(ly, "fit", None), getattr(ly, "plain_fit", None), getattr(ly, "family", ())
+    if fit is not None and family:
+        text += (f" This b_r is the tightest over a family of {len(family)} ideal-weight fits (first layer "
+                 f"'{fit.first_layer}', ridge {num(fit.ridge)})")
+        if plain_fit is not None:
+            text += f"; the plain fit gives b_r = {num(plain_fit.br)}"
+        text += "."
+    cs = getattr(ly, "constructed", None)
+    if cs is not None and cs.count_outside:
+        text += (f" At {cs.count_outside} constructed states outside the bound set V̇ < 0 at "
+                 f"{pct(cs.fraction_Vdot_negative)} (worst V̇ {num(cs.worst_Vdot)}).")
+    out.append(answer(text))
+    d = ly.to_dict()
+    rows = [[label, unit, num(d.get(k))] for k, label, unit in LYAPUNOV_ROWS if k in d]
+    if ratio is not None:
+        rows.append(["b_r / largest ‖r‖ (how loose b_r is)", "–", num(ratio, 3)])
+    rows += [[label, "%", pct(d.get(k))[:-2] if d.get(k) is not None else "–"] for k, label in LYAPUNOV_FRACTIONS
+             if k in d]
+    # figures added by later versions of the analysis, shown as they come
+    extra = [(k, v) for k, v in d.items() if k not in _lyapunov_known() and isinstance(v, Real)
+             and not isinstance(v, bool) and k not in ("fit_samples", "ridge", "run_duration_s", "r_consistency")]
+    rows += [[k.replace("_", " "), "", num(v)] for k, v in extra]
+    out.append(KeepTogether([
+        table([["quantity", "unit", "value"]], rows, col_widths=[TEXT_WIDTH - 5.6 * cm, 2.6 * cm, 3 * cm],
+              numeric_from=2, wrap_text=True),
+        caption("Table 3.1.", f"The bounds (55)–(57) from one fit of the ideal weights and one NN run "
+                f"(transient: the first {ly.transient_s:g} s), and how often the run respects them. "
+                + str(ly.detail.get("assumption", "")) if isinstance(ly.detail, Mapping) else ""),
+    ]))
+    if family:
+        shown = sorted(family, key=lambda f: f.br)[:8]
+        out.append(KeepTogether([
+            table([["first layer", "ridge (–)", "Z_M (–)", "w_M (N, N m)", "b_r (m/s, rad/s)", "b_Z̃ (–)",
+                    "worst rel. RMS residual (–)"]],
+                  [[f.first_layer, num(f.ridge), num(f.ZM), num(f.wM), num(f.br), num(f.bZ), num(f.max_relative_rms)]
+                   for f in shown], numeric_from=1, font_size=7.5),
+            caption("Table 3.2.", f"The family of ideal-weight fits, tightest b_r first ({len(shown)} of {len(family)}"
+                    "); the first row is the fit of Table 3.1."),
+        ]))
+    if cs is not None:
+        rows = [["states constructed (outside the bound set)", f"{cs.count} ({cs.count_outside})"],
+                ["with ‖r‖ > b_r / with ‖Z̃‖ > b_Z̃", f"{cs.count_r_outside} / {cs.count_Z_outside}"],
+                ["fraction with V̇ < 0 (the theorem claims 100 %)", pct(cs.fraction_Vdot_negative)],
+                ["… of the ‖r‖ > b_r states / of the ‖Z̃‖ > b_Z̃ states",
+                 f"{pct(cs.fraction_Vdot_negative_r_outside)} / {pct(cs.fraction_Vdot_negative_Z_outside)}"],
+                ["fraction where ‖w‖ ≤ w_M held (the assumption)", pct(cs.fraction_w_within_wM)],
+                ["fraction with V̇ ≤ the right side of (55)", pct(cs.fraction_within_55)],
+                ["worst V̇", num(cs.worst_Vdot)]]
+        out.append(KeepTogether([
+            table([["constructed-state check", "value"]], rows, col_widths=[TEXT_WIDTH - 5 * cm, 5 * cm],
+                  numeric_from=1),
+            caption("Table 3.3.", "V̇ of (47) evaluated exactly at states constructed outside the bound set."),
+        ]))
+    fits = ly.fit_residuals
+    if fits:
+        out.append(KeepTogether([
+            table([["network", "relative RMS residual (–)", "max |residual| (units of the term)", "rank"]],
+                  [[n, num(f.relative_rms), num(f.max_abs), str(f.rank)] for n, f in fits.items()],
+                  col_widths=[2.5 * cm, 4.5 * cm, 5.5 * cm, 2 * cm]),
+            caption("Table 3.4.", "How well each network's ideal weights fit the true term over the region "
+                    "(least squares on the first layer the controller draws)."),
+        ]))
+    nn = inp.runs.get("nn")
+    if nn is not None or res.signals is not None:
+        cap = (("‖r‖ of the verification's NN run" if res.signals is not None else "‖r‖ of this report's NN run")
+               + " against b_r (left, log scale); right: "
+               + ("‖Z̃‖ = ‖Z − Ẑ‖ with the fitted ideal weights, against b_Z̃." if res.signals is not None else
+                  "the estimate ‖Ẑ‖ and the upper bound ‖Z̃‖ ≤ Z_M + ‖Ẑ‖ against b_Z̃."))
+        out.append(figure_block(store, "bounds", rfig.bounds_figure(nn, ly, res.signals),
+                                f"<b>Figure 3.1.</b> {cap}"))
+    return out
+
+
+# ----------------------------------------------------------------------------- 4. linear
+
+
+def linear_section(inp, store: FigureStore) -> list:
+    out = [para("4 The sampled inverse-dynamics loop", "H1")]
+    res = _avail(inp.analysis)
+    if res is None:
+        out.append(not_available(inp.analysis.reason))
+        return out
+    lin = res.linear
+    c = lin.configured
+    loops = lin.loops
+    sampled = loops.get("id_loop")
+    filt = loops.get("id_loop_realtime_filter")
+    text = f"With Kv = {num(c.kv)} 1/s, Kp = {num(c.kp)} 1/s² at {num(c.rate_hz)} Hz"
+    if sampled is not None:
+        text += (f" and {sampled.delay_steps} sample of delay the loop is "
+                 f"{'stable' if sampled.stable else 'unstable'} (GM {num(sampled.gain_margin_db, 2)} dB, "
+                 f"PM {num(sampled.phase_margin_deg, 2)}°)")
+    if filt is not None:
+        text += (f"; through the {num(filt.filter_hz)} Hz velocity filter of the real-time setting "
+                 f"{'it keeps' if filt.stable else 'it loses stability:'} GM {num(filt.gain_margin_db, 2)} dB, "
+                 f"PM {num(filt.phase_margin_deg, 2)}°")
+    text += "."
+    if lin.kv_limit_realtime_filter is not None:
+        text += (f" The filter lowers the largest stable Kv from {num(lin.kv_limits.no_filter_at_rate)} to "
+                 f"{num(lin.kv_limit_realtime_filter)} 1/s: why the real-time gains must be lower.")
+    out.append(answer(text))
+    shown = {}
+    if sampled is not None:
+        shown[f"sampled, {sampled.delay_steps}-step delay, no filter"] = sampled
+    if filt is not None:
+        shown[f"sampled, with the {num(filt.filter_hz)} Hz filter"] = filt
+    if shown:
+        out.append(figure_block(store, "bode", rfig.bode_figure(shown),
+                                "<b>Figure 4.1.</b> Bode plot of the per-axis open loop L (broken at the plant "
+                                "input) of the sampled inverse-dynamics loop up to the Nyquist frequency; dots: gain "
+                                "crossover; vertical bars: phase margin (at crossover) and gain margin (at the −180° "
+                                "crossing)."))
+    out.append(figure_block(store, "kv_cutoff", rfig.kv_cutoff_figure(lin.kv_limits, c, lin.kv_limit_realtime_filter),
+                            f"<b>Figure 4.2.</b> Largest Kv (1/s) keeping the sampled loop stable ({lin.kv_limits.family}"
+                            f", {lin.kv_limits.delay_steps}-step delay): against the velocity filter's cut-off at "
+                            f"{num(lin.kv_limits.rate_hz)} Hz (left) and against the control rate without a filter "
+                            "(right)."))
+    rows = []
+    for k, lm in loops.items():
+        rows.append([k.replace("id_loop", "ID loop").replace("_", " "), num(lm.rate_hz) if lm.rate_hz else "continuous",
+                     str(lm.delay_steps), num(lm.filter_hz) if lm.filter_hz else "none", num(lm.stable),
+                     num(lm.gain_margin_db, 3), num(lm.phase_margin_deg, 3),
+                     num(lm.detail.get("gain_crossover_rad_s"), 3)])
+    out.append(KeepTogether([
+        table([["loop", "rate (Hz)", "delay (samples)", "filter (Hz)", "stable", "gain margin (dB)",
+                "phase margin (deg)", "crossover (rad/s)"]], rows, numeric_from=1, font_size=7.5),
+        caption("Table 4.1.", f"Every analysed ID loop: {lin.assumptions}. '–' gain margin: unbounded."),
+    ]))
+    if lin.filtered_error:
+        out.append(KeepTogether([
+            table([["Λ (1/s)", "Λi (1/s²)", "centre (rad/s)", "−3 dB band (rad/s)", "step peak of e (–)",
+                    "peak time (s)"]],
+                  [[num(fe.lam), num(fe.lam_i), num(fe.centre_rad_s), f"{num(fe.band_rad_s[0])}–{num(fe.band_rad_s[1])}",
+                    num(fe.step_peak), num(fe.step_peak_time_s)] for fe in lin.filtered_error], numeric_from=0),
+            caption("Table 4.2.", "The NN controller's filtered error r = ė + Λe + Λi∫e seen from e: the band "
+                    "pass e/r = s / (s² + Λs + Λi) per distinct (Λ, Λi)."),
+        ]))
+    return out
+
+
+# ----------------------------------------------------------------------------- 5. simulation
+
+
 def simulation_section(inp, store: FigureStore) -> list:
     st = inp.study
     sc = st.scenario
     tr = inp.config.trajectory
-    out = [para("4 Simulation (§4.1)", "H1")]
+    out = [para("5 Simulation (§4.1)", "H1")]
+    ok = {c: m for c, m in st.controllers.items() if not m.diverged}
+    parts = [f"{CONTROLLER_NAMES[c]} {num(_worst(m)[0])} mm ({_worst(m)[1]})" for c, m in ok.items()]
+    paper = st.paper_table1_mm
+    text = "Worst-axis maximum error in the last period: " + ", ".join(parts) + "."
+    if paper:
+        text += " Paper (Table 1, whole run): " + ", ".join(
+            f"{CONTROLLER_NAMES[c]} {num(paper[c].largest())} mm" for c in _ctrls(paper)) + "."
+    div = [c for c, m in st.controllers.items() if m.diverged]
+    if div:
+        text += f" Diverged: {', '.join(CONTROLLER_NAMES[c] for c in div)}."
+    out.append(answer(text))
     out.append(plain(
-        f"Circle of radius {sc.radius_m:g} m, period {sc.period_s:g} s, in the {sc.plane} plane, centred "
-        f"at ({', '.join(f'{x:.4f}' for x in sc.centre_m)}) m (the end-effector position at the centre "
-        f"configuration), constant orientation; speed ramp {tr.ramp_time:g} s. Inverse dynamics and PD + gravity "
-        f"run {tr.duration:g} s, the NN controller {tr.nn_duration:g} s; controller at "
-        f"{inp.config.simulation.control_rate:g} Hz, RK4 plant with {inp.config.simulation.substeps} steps per period, "
-        f"friction {'on' if inp.config.friction.enabled else 'off'}. Largest cond(J) on the circle: "
-        f"{sc.max_jacobian_condition_on_circle:.1f}."))
-    out.append(para("4.1 Table 1: maximum position error", "H2"))
-    out.append(KeepTogether([
-        vs_paper_table(st.controllers, st.paper_table1_mm),
-        para("<b>Table 1 analogue.</b> Maximum absolute position error per axis (mm): ours over the whole run, "
-             "ours over the last full period (steady state), and the paper's Table 1; bold: the smallest of ours "
-             "per axis." + diverged_note(st.controllers), "caption"),
-    ]))
+        f"Circle of radius {sc.radius_m:g} m, period {sc.period_s:g} s, {sc.plane} plane, centred at "
+        f"({', '.join(f'{x:.3f}' for x in sc.centre_m)}) m; speed ramp {tr.ramp_time:g} s; inverse dynamics and "
+        f"PD + gravity run {tr.duration:g} s, the NN controller {tr.nn_duration:g} s; controller at "
+        f"{inp.config.simulation.control_rate:g} Hz, RK4 plant with {inp.config.simulation.substeps} steps per "
+        f"period; largest cond(J) on the circle {sc.max_jacobian_condition_on_circle:.1f}. Table 1 against the "
+        "paper: Table S1."))
     out.append(KeepTogether([
         detail_table(st.controllers),
-        para("RMS position error per axis over the whole run, maximum orientation error (rotation-vector norm), "
-             "simulated time reached and run status.", "caption"),
+        caption("Table 5.1.", "RMS position error per axis over the whole run (mm), maximum orientation error "
+                "(rotation-vector norm, deg), simulated time reached (s) and status."),
     ]))
     out.append(figure_block(store, "fig1", rfig.error_figure(inp.runs),
-                            "<b>Figure 1.</b> Position error x, y, z (m) against time (s): (a) inverse dynamics, "
-                            "(b) PD + gravity, (c) the NN controller (paper's axes ±0.02 m, widened in 0.01 m "
-                            "steps when an error is larger).", heading=para("4.2 Figures", "H2")))
+                            "<b>Figure 5.1 (the paper's Fig. 1).</b> Position error x, y, z (m) against time (s): "
+                            "(a) inverse dynamics, (b) PD + gravity, (c) the NN controller (the paper's axes "
+                            "±0.02 m, widened when an error is larger)."))
     if "nn" in inp.runs:
         out.append(figure_block(store, "fig2", rfig.weights_figure(inp.runs["nn"]),
-                                "<b>Figure 2.</b> Frobenius norms of the NN weight estimates against time (s): "
-                                "second layer Ŵ (left), first layer V̂ (right), networks M, B, g, f."))
+                                "<b>Figure 5.2 (the paper's Fig. 2).</b> Frobenius norms of the NN weight estimates "
+                                "(dimensionless) against time (s): second layer Ŵ (left), first layer V̂ (right), "
+                                "networks M, B, g, f."))
     return out
 
 
-# ----------------------------------------------------------------------------- 5. real time
+# ----------------------------------------------------------------------------- 6. studies
+
+
+def studies_section(inp, store: FigureStore) -> list:
+    from ospnn.reports import studies as rstudies
+
+    out = [para("6 Studies", "H1")]
+    studies = inp.studies
+    if isinstance(studies, Unavailable):
+        out.append(not_available(studies.reason))
+        return out
+    try:
+        from ospnn.sim.studies import STUDIES as order
+    except Exception:  # noqa: BLE001 - the layout does not need the module
+        order = STUDY_ORDER
+    names = list(order) + [n for n in studies if n not in order]
+    done = [n for n in names if n in studies]
+    runs = sum(len(studies[n].frame) for n in done)
+    out.append(answer(f"{len(done)} of {len(names)} studies in this report, {runs} runs; the figure of merit is "
+                      "the worst axis's maximum |position error| over the last period (mm); per group, the runs, completed, "
+                      "diverged and the error statistics are in Appendix A.9."))
+    for k, name in enumerate(names, start=1):
+        head = f"6.{k} {studies[name].title}" if name in studies else f"6.{k} {name}"
+        if name not in studies:
+            out.append(para(_escape(head), "H2"))
+            out.append(not_available(f"study '{name}' is not in this report"))
+            continue
+        s = studies[name]
+        out.append(para(_escape(head), "H2"))
+        out.append(para(f"<i>{_escape(s.question)}</i>"))
+        simulated = rstudies.simulated_worst(inp.study)
+        out.append(answer(rstudies.answer(s, simulated)))
+        drawn = rstudies.figure(s, simulated)
+        if drawn is not None:
+            fig, text = drawn
+            out.append(figure_block(store, f"study-{name}", fig, f"<b>Figure 6.{k}.</b> {_escape(text)}"))
+
+    return out
+
+
+def study_table(s, rows, label: str):
+    from ospnn.reports import studies as rstudies
+
+    keys = rstudies.group_keys(s)
+    head = [rstudies.AXIS_LABELS.get(k, k) for k in keys] + ["runs", "completed", "diverged",
+                                                             "median, last period (mm)", "min (mm)", "max (mm)",
+                                                             "median, whole run (mm)"]
+    body = [[rstudies._value(r[k]) if k != "controller" else CONTROLLER_NAMES.get(r[k], str(r[k])) for k in keys]
+            + [str(r["runs"]), str(r["completed"]), str(r["diverged"]), num(r["median_steady_mm"]),
+               num(r["min_steady_mm"]), num(r["max_steady_mm"]), num(r["median_whole_mm"])] for r in rows]
+    return KeepTogether([
+        table([head], body, numeric_from=len(keys), font_size=7),
+        caption(label, f"{s.title}: per group, the runs, how many completed and diverged, and the worst-axis maximum "
+                "|position error| statistics over the completed runs (mm)."),
+    ])
+
+
+# ----------------------------------------------------------------------------- 7. real time
 
 
 def realtime_section(inp, store: FigureStore) -> list:
-    out = [para("5 Real-time emulation (§4.2)", "H1")]
+    out = [para("7 Real time (§4.2), every velocity estimator", "H1")]
     rt = inp.realtime
     if isinstance(rt, Unavailable):
         out.append(not_available(rt.reason))
         return out
-    estimators = rt.estimators
-    if not estimators:
+    if not rt.estimators:
         out.append(not_available("the real-time emulation returned no estimators"))
         return out
-    paper = rt.paper_table2_mm
-    out.append(plain("The controllers see only sampled joint positions; joint velocity comes from the estimator "
-                     "named in each table (the paper's real-time experiment used backward differences with a "
-                     "low-pass filter and had to lower Kv). Paper's Table 2 values are from the real PUMA 560."))
-    out.append(para("5.1 Sensing settings", "H2"))
-    sensing = {est: entry.config["sensing"] for est, entry in estimators.items()}
-    keys = list(next(iter(sensing.values())))
-    rows = [[k, *(fmt(sensing[e][k]) for e in estimators)] for k in keys]
-    out.append(table([["sensing setting", *estimators]], rows, numeric_from=1, font_size=7.5))
-    n = 2
-    for est, entry in estimators.items():
-        ctrls = entry.controllers
-        out.append(para(f"5.{n} Table 2 analogue: velocity from {est}", "H2"))
-        n += 1
-        if not ctrls:
-            out.append(not_available(f"no controller results for {est}"))
-            continue
-        out.append(KeepTogether([
-            vs_paper_table(ctrls, paper),
-            para(f"<b>Table 2 analogue, velocity from {_escape(str(est))}.</b> Maximum absolute position error per "
-                 "axis (mm), ours (whole run, last period) beside the paper's Table 2." + diverged_note(ctrls),
-                 "caption"),
-        ]))
-        out.append(KeepTogether([
-            detail_table(ctrls, velocity=True),
-            para("RMS position error, maximum orientation error, RMS error of the velocity estimate over all "
-                 "joints, simulated time reached and status.", "caption"),
-        ]))
+    best = {}
+    for est, entry in rt.estimators.items():
+        for c, m in entry.controllers.items():
+            if not m.diverged and (c not in best or _worst(m)[0] < best[c][1]):
+                best[c] = (est, _worst(m)[0])
+    text = ("Only sampled, quantised joint positions reach the controllers, one sample late. Best estimator per "
+            "controller (worst-axis last-period error): "
+            + "; ".join(f"{CONTROLLER_NAMES[c]}: {e}, {num(v)} mm" for c, (e, v) in
+                        sorted(best.items(), key=lambda kv: CONTROLLERS.index(kv[0]))) + ".")
+    diverged = [(est, c) for est, entry in rt.estimators.items() for c, m in entry.controllers.items() if m.diverged]
+    if diverged:
+        text += " Diverged: " + ", ".join(f"{CONTROLLER_NAMES[c]} with {e}" for e, c in diverged) + "."
+    out.append(answer(text))
+    from ospnn.core.config import with_scenario
+    try:
+        line = retuned_gains_line(inp.config, with_scenario(inp.config, "realtime-observer-retuned"))
+    except Exception:  # noqa: BLE001 - the note is optional
+        line = None
+    note = ("Our scenario 'realtime': encoder quantisation, one sample of delay and NN gains lowered so that "
+            "every estimator stays stable (the paper also lowered Kv).")
+    if line and any(e.startswith("model-observer,") for e in rt.estimators):
+        note += f" 'model-observer, retuned NN gains' is the model-based observer with NN gains of its own: {line} than §4.1."
+    out.append(plain(note))
     rows = []
-    for est, entry in estimators.items():
+    for est, entry in rt.estimators.items():
         for c in _ctrls(entry.controllers):
             m = entry.controllers[c]
-            rows.append([est, CONTROLLER_NAMES[c], f"{m.max_abs_error_mm.largest():.2f}",
-                         f"{m.steady_max_abs_error_mm.largest():.2f}", fmt(m.velocity_rms_error), m.status])
-    if rows:
-        out.append(para(f"5.{n} Estimator comparison", "H2"))
-        n += 1
-        out.append(table([["estimator", "controller", "largest axis max (mm)", "largest axis, last period (mm)",
-                           "velocity RMS error (rad/s)", "status"]], rows, numeric_from=2, font_size=7.5))
+            mark = " †" if m.diverged else ""
+            rows.append([est, CONTROLLER_NAMES[c], *(f"{m.max_abs_error_mm[a]:.2f}{mark}" for a in AXES),
+                         *(f"{m.steady_max_abs_error_mm[a]:.2f}{mark}" for a in AXES),
+                         num(m.velocity_rms_error), m.status if m.status == "completed" else "stopped"])
+    paper = rt.paper_table2_mm
+    for c in _ctrls(paper):
+        rows.append(["paper, Table 2", CONTROLLER_NAMES[c], *(f"{paper[c][a]:.1f}" for a in AXES), "", "", "", "", ""])
+    spans = [((0, 0), (0, 1)), ((1, 0), (1, 1)), ((2, 0), (4, 0)), ((5, 0), (7, 0)), ((8, 0), (8, 1)),
+             ((9, 0), (9, 1))]
+    out.append(KeepTogether([
+        table([["velocity estimator", "controller", "max |error|, whole run (mm)", "", "", "max |error|, last period (mm)",
+                "", "", "vel. RMS (rad/s)", "status"], ["", "", "X", "Y", "Z", "X", "Y", "Z", "", ""]],
+              rows, spans=spans, numeric_from=2, font_size=7),
+        caption("Table 7.1.", "Table 2 analogue for every velocity estimator: maximum absolute position error per "
+                "axis (mm) over the whole run and the last period, RMS error of the velocity estimate (rad/s, all "
+                "joints), and the paper's Table 2 (real PUMA 560)." + _stopped_note(rt)),
+    ]))
+    out.append(figure_block(store, "rt_bars", rfig.realtime_bars_figure(rt),
+                            "<b>Figure 7.1.</b> Worst-axis maximum position error in the last period (mm, log scale) "
+                            "per velocity estimator and controller; hatched: the run stopped early (value up to the "
+                            "stop)."))
     runs = rt.runs
     if runs:
-        head = para(f"5.{n} Figures", "H2")
-        main = "diff-lpf" if "diff-lpf" in runs else next(iter(runs))
+        main = main_estimator(rt) if main_estimator(rt) in runs else next(iter(runs))
         out.append(figure_block(store, "fig3", rfig.error_figure(runs[main]),
-                                f"<b>Figure 3 analogue.</b> Position error x, y, z (m) against time (s) with the "
-                                f"velocity from {_escape(main)}: (a) inverse dynamics, (b) PD + gravity, (c) the NN "
-                                "controller.", heading=head))
+                                f"<b>Figure 7.2 (the paper's Fig. 3).</b> Position error x, y, z (m) against time (s) "
+                                f"with the velocity from {_escape(main)}: (a) inverse dynamics, (b) PD + gravity, (c) "
+                                "the NN controller."))
         if "nn" in runs[main]:
             out.append(figure_block(store, "fig4", rfig.weights_figure(runs[main]["nn"]),
-                                    f"<b>Figure 4 analogue.</b> NN weight norms against time (s), velocity from "
-                                    f"{_escape(main)}."))
-        out.append(figure_block(store, "rt_errors", rfig.realtime_error_figure(runs),
-                                "<b>Figure 5.1.</b> Position error norm (m) against time (s) per velocity "
-                                "estimator and controller."))
+                                    f"<b>Figure 7.3 (the paper's Fig. 4).</b> NN weight norms (dimensionless) against "
+                                    f"time (s), velocity from {_escape(main)}."))
     return out
 
 
-# ----------------------------------------------------------------------------- 6. performance
+# ----------------------------------------------------------------------------- 8. performance
 
 
 def performance_section(inp, store: FigureStore) -> list:
     b = inp.bench
-    out = [para("6 Performance", "H1")]
-    out.append(plain(
-        f"Measured in this run: the compiled closed loop over {b.compiled_seconds_simulated:g} s simulated (best "
-        f"of {b.compiled_rounds}), the pure-Python reference loop with Pinocchio numerics over "
-        f"{b.reference_seconds_simulated:g} s, at {b.control_rate_hz:g} Hz with {b.substeps} RK4 steps per "
-        f"period. The plant alone takes {b.plant_rk4_step_us:.2f} µs per RK4 step."))
-    rows = [[CONTROLLER_NAMES[c], f"{m.compiled_us_per_step:.2f}", f"{m.compiled_real_time_factor:.1f}",
-             f"{m.python_us_per_step:.1f}", f"{m.python_real_time_factor:.2f}", f"{m.speedup:.1f}"]
+    out = [para("8 Performance", "H1")]
+    budget = 1e6 / b.control_rate_hz
+    if b.controllers:
+        slow = max(b.controllers, key=lambda c: b.controllers[c].compiled_us_per_step)
+        m = b.controllers[slow]
+        sp = [x.speedup for x in b.controllers.values()]
+        text = (f"The slowest compiled loop, {CONTROLLER_NAMES[slow]}, takes {num(m.compiled_us_per_step)} µs per "
+                f"{num(budget)} µs control period ({num(m.compiled_real_time_factor, 2)}× faster than real time), "
+                f"{num(min(sp), 2)}–{num(max(sp), 2)}× faster than the Python reference.")
+    else:
+        text = "No controller was benchmarked."
+    for name, p in b.peers.items():
+        if p.us_per_period is not None and p.speedup is not None:
+            text += (f" The {name} peer runs the same inverse-dynamics loop in {num(p.us_per_period)} µs per period: "
+                     f"ospnn is {num(p.speedup, 2)}× faster.")
+        else:
+            text += f" The {name} peer was not measured ({p.status}{': ' + p.detail if p.detail else ''})."
+    out.append(answer(text))
+    out.append(figure_block(store, "bench", rfig.peers_figure(b),
+                            "<b>Figure 8.1.</b> Wall time per control period (µs, log scale): ospnn's compiled loop, "
+                            "the pure-Python reference with Pinocchio numerics and the MuJoCo peer (same "
+                            "inverse-dynamics controller, Python on MuJoCo's quantities), against the real-time "
+                            "budget of one period."))
+    rows = [[CONTROLLER_NAMES[c], num(m.compiled_us_per_step), num(m.compiled_real_time_factor),
+             num(m.python_us_per_step), num(m.python_real_time_factor), num(m.speedup)]
             for c, m in b.controllers.items()]
-    out.append(table([["controller", "compiled (µs/step)", "compiled (× real time)", "Python (µs/step)",
-                       "Python (× real time)", "speed-up (×)"]], rows, font_size=7.5))
-    out.append(spacer())
-    out.append(figure_block(store, "bench", rfig.bench_figure(b),
-                            "<b>Figure 6.1.</b> Wall time per control step (µs, log scale) of the compiled loop and "
-                            "the Python reference, against the real-time budget of one control period."))
-    out.append(para("6.1 This report's build", "H2"))
-    out.append(table([["stage", "wall time (s)"]], [[k, f"{v:.2f}"] for k, v in inp.timings.items()],
-                     col_widths=[8 * cm, 3 * cm]))
+    sw = b.sweep
+    out.append(KeepTogether([
+        table([["controller", "compiled (µs/period)", "compiled (× real time)", "Python (µs/period)",
+                "Python (× real time)", "speed-up (×)"]], rows, font_size=7.5),
+        caption("Table 8.1.", f"Measured in this run at {num(b.control_rate_hz)} Hz, {b.substeps} RK4 steps per "
+                f"period (compiled: best of {b.compiled_rounds} over {num(b.compiled_seconds_simulated)} s simulated; "
+                f"Python: {num(b.reference_seconds_simulated)} s). Plant alone: {num(b.plant_rk4_step_us)} µs per RK4 "
+                f"step. A {sw.runs}-run sweep takes {num(sw.serial_s)} s on 1 worker and {num(sw.parallel_s)} s on "
+                f"{sw.workers} ({num(sw.speedup, 2)}×)."),
+    ]))
     return out
 
 
-# ----------------------------------------------------------------------------- 7. discussion
+# ----------------------------------------------------------------------------- 9. discussion
 
 
 def discussion_section(inp) -> list:
-    out = [para("7 Discussion", "H1"),
-           plain("Generated from the numbers above; nothing here is written by hand.", "small")]
-    realtime = None if isinstance(inp.realtime, Unavailable) else inp.realtime
-    analysis = None if isinstance(inp.analysis, Unavailable) else inp.analysis
-    sentences = discussion(inp.study, realtime, analysis, inp.bench, inp.study.paper_table1_mm,
-                           realtime.paper_table2_mm if realtime is not None else PAPER_TABLE2)
-    for name, part in (("property verification", inp.analysis), ("real-time emulation", inp.realtime)):
-        if isinstance(part, Unavailable):
-            sentences.append(f"No {name} results in this report ({part.reason}).")
-    for s in sentences:
-        out.append(bullet(s))
+    out = [para("9 Discussion", "H1")]
+    for topic, sentences in discussion(inp):
+        out.append(para(f"<b>{_escape(topic)}.</b> " + _escape(" ".join(sentences))))
+    return out
+
+
+# ----------------------------------------------------------------------------- appendix
+
+
+def appendix(inp) -> list:
+    from ospnn.reports import studies as rstudies
+
+    cfg = inp.config
+    out = [PageBreak(), para("Appendix: raw results", "H1"),
+           plain("Everything the report computed, as it came, for reference: versions, the full configuration, the "
+                 "model's parameters, the verification's evidence and every key/value result.", "small")]
+    out.append(para("A.1 Versions", "H2A"))
+    out.append(kv_table(list(inp.versions.items()), ("component", "version")))
+    out.append(para("A.2 Configuration (our scenario: choices the paper leaves open)", "H2A"))
+    out.append(plain(f"Configuration hash (Config.digest): {cfg.digest()}. The full resolved configuration is stored "
+                     f"beside this PDF as {inp.paths['config'].name} (TOML, loadable with --config; absolute path "
+                     f"{inp.paths['config']}); every number in this report is also in {inp.paths['data'].name}, and "
+                     f"the simulation logs are in {inp.paths['simulate'].name}/."))
+    if inp.config_diffs:
+        out.append(plain("Values that differ from the defaults:"))
+        out.append(kv_table(inp.config_diffs, ("key", "value (default)"), (0.5, 0.5)))
+    else:
+        out.append(plain("The configuration is the default one."))
+    out.append(plain("The full configuration:", "small"))
+    out.append(kv_table(flatten(cfg.to_dict()), ("key", "value"), (0.45, 0.55)))
+    out.append(para("A.3 Model parameters", "H2A"))
+    out += parameter_tables(inp.description)
+    out.append(para("A.4 Derivation: expression sizes and timings", "H2A"))
+    s = inp.model_summary
+    t = s["timings_s"]
+    nb = s["native_build"]
+    out.append(table([["Function", "SX instructions"]], [[k, str(v)] for k, v in s["instructions"].items()],
+                     col_widths=[5 * cm, 4 * cm]))
+    out.append(spacer())
+    out.append(kv_table([
+        ("load_model in this run (s)", t["load_model"]),
+        ("model cache", s["cache"]["status"]),
+        ("joint-space Functions (s, when derived)", t["joint_space_functions"]),
+        ("operational-space build (s)", t["operational_build"]),
+        ("native component build (s, when built)", t["native_build"]),
+        ("native build peak compiler memory (MiB)", nb["peak_compiler_rss_mib"]),
+        ("native build parallel jobs", nb["jobs"]),
+        *((f"native component built against {k}", v) for k, v in nb["versions"].items()),
+    ], ("derivation fact", "value")))
+    cc = inp.crosscheck
+    out.append(para("A.5 Cross-checks against Pinocchio numerics", "H2A"))
+    out.append(plain(f"{cc['states']} seeded random states (seed {cc['seed']}: q uniform within the joint limits, "
+                     "q̇ in ±2 rad/s, q̈ in ±5 rad/s², τ in ±30 N m); operational terms on the states with cond(J) "
+                     "within the model's limit."))
+    rows = [[k, q["meaning"], str(q["states_used"]), f"{q['max_abs_error']:.2e}", fmt(q["max_abs_reference"], 3),
+             f"{q['max_rel_error']:.2e}"] for k, q in cc["quantities"].items()]
+    out.append(table([["term", "Pinocchio reference, unit", "states", "max abs error", "max |reference|",
+                       "max rel error"]], rows, numeric_from=2, wrap_text=True,
+                     col_widths=[1.2 * cm, 6.4 * cm, 1.3 * cm, 2.3 * cm, 2.2 * cm, 2.3 * cm]))
+    out.append(para("A.6 Verification evidence", "H2A"))
+    res = inp.analysis
+    if isinstance(res, Unavailable):
+        out.append(not_available(res.reason))
+    else:
+        region = res.region
+        out.append(plain(f"Region '{region.name}': {region.note}"))
+        out += generic(flatten({k: v for k, v in region.to_dict().items() if k not in ("name", "note")}),
+                       ("region", "value"))
+        rows, extra = [], []
+        for name, check in res.properties.items():
+            items = flatten({k: x for k, x in check.to_dict().items() if k != "holds"})
+            detail = "; ".join(f"{k} = {fmt(x)}" for k, x in items if not _records(x))
+            extra += [(f"{name}: {k}", x) for k, x in items if _records(x)]
+            rows.append([name, fmt(check.holds), detail])
+        out.append(table([["property", "holds", "evidence"]], rows, numeric_from=1, wrap_text=True,
+                         col_widths=[2.2 * cm, 1.6 * cm, TEXT_WIDTH - 3.8 * cm]))
+        out.append(spacer())
+        for name, recs in extra:
+            out += records_table(name, list(recs))
+        out += generic(flatten({"samples": res.samples, "seed": res.seed, "optimiser_starts": res.optimiser_starts,
+                                "holds": res.holds, "failures": list(res.failures)}))
+        out.append(para("A.7 Lyapunov and linear analyses, key/value", "H2A"))
+        flat = flatten(res.lyapunov.to_dict())
+        notes = [(k, v) for k, v in flat if isinstance(v, str) and len(v) > 24]
+        out += generic([(k, v) for k, v in flat if (k, v) not in notes])
+        for k, v in notes:
+            out.append(plain(f"{k}: {v}", "small"))
+        out += generic(flatten(res.linear.to_dict()))
+    out.append(para("A.8 §4.2 sensing settings", "H2A"))
+    rt = inp.realtime
+    if isinstance(rt, Unavailable) or not rt.estimators:
+        out.append(not_available(rt.reason if isinstance(rt, Unavailable) else "no estimators"))
+    else:
+        sensing = {est: entry.config["sensing"] for est, entry in rt.estimators.items()}
+        keys = list(next(iter(sensing.values())))
+        out.append(table([["sensing setting", *sensing]], [[k, *(fmt(sensing[e].get(k)) for e in sensing)]
+                                                          for k in keys], numeric_from=1, font_size=7))
+    out.append(para("A.9 Studies", "H2A"))
+    if isinstance(inp.studies, Unavailable):
+        out.append(not_available(inp.studies.reason))
+    else:
+        for name, s in inp.studies.items():
+            out.append(plain(f"{s.title} ('{name}'): {len(s.frame)} runs in {num(s.wall_s)} s, database {s.db}; "
+                             f"swept: {', '.join(s.axes)}.", "small"))
+            rows = rstudies.summary_rows(s)
+            if rows:
+                out.append(study_table(s, rows, f"Table A.9 ({name})."))
+    out.append(para("A.10 Benchmark, key/value", "H2A"))
+    out += generic(flatten(inp.bench.to_dict()))
+    out.append(para("A.11 This report's build", "H2A"))
+    out.append(table([["stage", "wall time (s)"]], [[k, f"{v:.2f}"] for k, v in inp.timings.items()],
+                     col_widths=[8 * cm, 3 * cm]))
     return out
 
 
@@ -528,11 +1004,16 @@ def story(inp) -> tuple[list, FigureStore]:
     store = FigureStore()
     flow = []
     with rfig.style():
-        flow += title_section(inp)
-        flow += model_section(inp)
-        flow += analysis_section(inp, store)
+        flow += summary_section(inp, store)
+        flow += [para("Contents", "contents"), contents(), PageBreak()]
+        flow += model_section(inp, store)
+        flow += properties_section(inp)
+        flow += lyapunov_section(inp, store)
+        flow += linear_section(inp, store)
         flow += simulation_section(inp, store)
+        flow += studies_section(inp, store)
         flow += realtime_section(inp, store)
         flow += performance_section(inp, store)
         flow += discussion_section(inp)
+        flow += appendix(inp)
     return flow, store

@@ -63,8 +63,8 @@ class StudyResult:
     db: Path
     """The SQLite file of its rows."""
     frame: object
-    """:func:`ospnn.sim.sweep.read_sweep` of ``db``, restricted to this study's runs (a pandas
-    DataFrame; one row per run; errors in mm, the orientation in degrees)."""
+    """:func:`ospnn.sim.sweep.read_sweep` of ``db``, restricted to this study's runs, in the spec's
+    order (a pandas DataFrame; one row per run; errors in mm, the orientation in degrees)."""
     axes: tuple[str, ...]
     """The swept keys in spec order (``variant`` first when the study has variants)."""
     runs: int
@@ -190,7 +190,10 @@ def run_studies(config: Config, out_dir: str | Path, names: Sequence[str] = STUD
             if len(done) < len(keys):
                 run_sweep(plan, db, client=cluster(), resume=True, show_progress=show_progress)
             recorded = read_sweep(db)
-            frame = recorded[recorded["run_key"].isin(keys)].reset_index(drop=True)  # not older versions' rows
+            # this study's runs only (not an older version's), in the spec's order (not completion order)
+            position = {r.run_key: i for i, r in enumerate(plan.runs)}
+            frame = recorded[recorded["run_key"].isin(keys)]
+            frame = frame.iloc[np.argsort([position[k] for k in frame["run_key"]], kind="stable")].reset_index(drop=True)
             frame.attrs.update(recorded.attrs)
             spec = plan.spec
             results[name] = StudyResult(
