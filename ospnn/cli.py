@@ -193,8 +193,12 @@ def _cmd_report(args) -> int:
             output_file(str(path), f"--out {value}: the report's {kind} file", create_parents=True)
         elif kind != "pdf":
             output_folder(str(path), f"--out {value}: the report's {kind} folder")
+    if args.study_size is not None and args.study_size < 1:
+        from ospnn.sim.studies import StudyError
+
+        raise StudyError(f"--study-size {args.study_size}: must be at least 1")
     _require_six_joints(config)
-    path, inputs = build_report_with_inputs(config, out)
+    path, inputs = build_report_with_inputs(config, out, study_size=args.study_size)
     print(f"report: {path}")
     print(f"configuration: {inputs.paths['config']}")
     print(f"data: {inputs.paths['data']}")
@@ -365,6 +369,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="TOML configuration file or a shipped scenario name")
     p.add_argument("--out", default=None,
                    help=f"output PDF (default {DEFAULT_REPORT} in the current directory)")
+    p.add_argument("--study-size", type=int, default=None, metavar="N",
+                   help="draws or seeds of the studies that have them (default: the shipped sizes, 50 and 10)")
     p.set_defaults(run=_cmd_report)
 
     p = sub.add_parser("verify", help="properties P1-P4, Lyapunov bounds (56-57), linear analyses")

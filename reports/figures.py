@@ -367,6 +367,9 @@ def realtime_bars_figure(rt) -> Figure:
                    label=CONTROLLER_NAMES[c] if i == 0 else None)
     ax.set_yscale("log")
     ax.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())  # no "6 × 10⁰" labels
+    bottom, top = ax.get_ylim()
+    ax.set_ylim(bottom, top * 2.5)  # room for the legend above the tallest bar
     ax.set_xticks(range(len(names)), [n.replace(", ", ",\n") for n in names])
     ax.set_ylabel("worst-axis max |error|, last period (mm)")
     ax.grid(alpha=0.3, axis="y", which="both")

@@ -90,6 +90,8 @@ def test_study_cli(tmp_path, capsys):
     assert "study payload has no size" in capsys.readouterr().err
     assert main(["study", "seeds", "--size", "0", "--out", str(tmp_path)]) == 2
     assert "--size 0" in capsys.readouterr().err
+    assert main(["report", "--study-size", "0", "--out", str(tmp_path / "r.pdf")]) == 2
+    assert "--study-size 0: must be at least 1" in capsys.readouterr().err
     config = tmp_path / "tiny.toml"
     config.write_text("[trajectory]\nduration = 1.0\nnn_duration = 1.0\n")
     assert main(["study", "seeds", "--size", "2", "--workers", "1", "--config", str(config),
