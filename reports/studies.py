@@ -19,11 +19,9 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ospnn.reports.pdf import FIGURE_WIDTH_IN
-from ospnn.sim.studies import select
+from ospnn.sim.studies import STEADY, select
 from ospnn.symbolic.problem import CONTROLLER_NAMES, CONTROLLERS
 
-STEADY = tuple(f"steady_max_abs_error_mm_{a}" for a in "xyz")
-WHOLE = tuple(f"max_abs_error_mm_{a}" for a in "xyz")
 SHORT = {"id": "ID", "pdg": "PD+g", "nn": "NN"}
 AXIS_LABELS = {
     "plant.payload.mass": "payload (kg)",
@@ -49,9 +47,8 @@ def largest(frame, columns=STEADY):
 
 
 def group_keys(study) -> list[str]:
-    """The swept keys that define a group (seeds are replicates, not groups), then the controller."""
-    keys = [a for a in study.axes if "seed" not in a.split(".")[-1] and a in study.frame.columns]
-    return keys + ["controller"]
+    """The swept keys that define a group (:attr:`StudyResult.group_keys`), then the controller."""
+    return [*study.group_keys, "controller"]
 
 
 def _value(v) -> str:
@@ -65,29 +62,11 @@ def _ctrl_order(c) -> int:
 
 
 def summary_rows(study) -> list[dict]:
-    """One row per group: the group's values, runs, completed, diverged, and the median, minimum and
-    maximum of the worst-axis last-period error (mm) and the median worst-axis whole-run error (mm)."""
-    frame = study.frame
+    """:meth:`StudyResult.summary` (one row per group and controller: runs, completed, diverged,
+    the worst axis's median, minimum and maximum last-period error and median whole-run error,
+    mm), ordered by the group's values (variants in the study's order), then the controller."""
+    rows = study.summary()
     keys = group_keys(study)
-    rows = []
-    if len(frame) == 0:
-        return rows
-    for values, part in frame.groupby(keys, dropna=False, sort=False):
-        values = values if isinstance(values, tuple) else (values,)
-        ok = _ok(part)
-        steady = largest(ok) if len(ok) else None
-        whole = largest(ok, WHOLE) if len(ok) else None
-        row = {k: (v.item() if hasattr(v, "item") else v) for k, v in zip(keys, values)}
-        row.update({
-            "runs": int(len(part)),
-            "completed": int((part["status"].astype(str) == "completed").sum()),
-            "diverged": int(part["diverged"].fillna(False).astype(bool).sum()) if "diverged" in part else 0,
-            "median_steady_mm": float(steady.median()) if steady is not None else None,
-            "min_steady_mm": float(steady.min()) if steady is not None else None,
-            "max_steady_mm": float(steady.max()) if steady is not None else None,
-            "median_whole_mm": float(whole.median()) if whole is not None else None,
-        })
-        rows.append(row)
     numeric = [k for k in keys[:-1] if all(isinstance(r[k], (int, float)) for r in rows)]
 
     def order(r):
@@ -99,14 +78,8 @@ def summary_rows(study) -> list[dict]:
 
 
 def study_data(study) -> dict:
-    """The report data of one study: name, title, db, runs, completed, wall time and the group summaries."""
-    frame = study.frame
-    return {
-        "name": study.name, "title": study.title, "question": study.question, "db": str(study.db),
-        "axes": list(study.axes), "runs": int(len(frame)),
-        "completed": int((frame["status"].astype(str) == "completed").sum()) if len(frame) else 0,
-        "size": getattr(study, "size", None), "wall_s": float(study.wall_s), "summary": summary_rows(study),
-    }
+    """The report data of one study: :meth:`StudyResult.to_dict`, its summary in the report's order."""
+    return {**study.to_dict(), "summary": summary_rows(study)}
 
 
 def group_label(row: Mapping, keys, *, controller: bool = True) -> str:

@@ -46,6 +46,8 @@ STUDIES: tuple[str, ...] = ("payload", "model-error", "matched-gains", "ablation
 
 STEADY = tuple(f"steady_max_abs_error_mm_{a}" for a in AXES)
 """The compared figure: the last period's maximum |position error| per axis (mm)."""
+WHOLE = tuple(f"max_abs_error_mm_{a}" for a in AXES)
+"""The maximum |position error| per axis over the whole run (mm)."""
 
 
 class StudyError(SweepSpecError):
@@ -76,22 +78,36 @@ class StudyResult:
     size: int | None
     """The study's size (draws or seeds), None when it has none."""
 
+    @property
+    def group_keys(self) -> list[str]:
+        """The swept keys that make a group (every axis but the seeds, which are replicates)."""
+        return [a for a in self.axes if not a.endswith(".seed") and a in self.frame.columns]
+
     def summary(self) -> list[dict]:
-        """Per group of the grid (every axis but the seeds) and controller: the number of runs,
-        completed runs, and the median and maximum over them of each axis's last-period
-        maximum error (mm). JSON-ready."""
+        """Per group (:attr:`group_keys`) and controller, in the spec's order: the number of
+        runs, completed and diverged runs; over the completed ones, the median and maximum of
+        each axis's last-period maximum error (``median_steady_mm_x``, ``max_steady_mm_x``, ...),
+        and of the worst axis's (``median_steady_mm``, ``min_steady_mm``, ``max_steady_mm``;
+        ``median_whole_mm`` over the whole run), all mm, None without a completed run. JSON-ready."""
         frame = self.frame
-        groups = [a for a in self.axes if not a.endswith(".seed")]
+        groups = [*self.group_keys, "controller"]
         out = []
-        for keys, rows in frame.groupby([*groups, "controller"], sort=False) if len(frame) else ():
+        for keys, rows in frame.groupby(groups, sort=False, dropna=False) if len(frame) else ():
             keys = keys if isinstance(keys, tuple) else (keys,)
             ok = rows[rows["status"] == "completed"]
-            entry = {k: _plain(v) for k, v in zip([*groups, "controller"], keys)}
-            entry.update(runs=int(len(rows)), completed=int(len(ok)))
+            entry = {k: _plain(v) for k, v in zip(groups, keys)}
+            diverged = rows["diverged"].fillna(False).astype(bool).sum() if "diverged" in rows else 0
+            entry.update(runs=int(len(rows)), completed=int(len(ok)), diverged=int(diverged))
             for a, column in zip(AXES, STEADY):
                 values = ok[column].to_numpy(dtype=float)
                 entry[f"median_steady_mm_{a}"] = float(np.median(values)) if len(values) else None
                 entry[f"max_steady_mm_{a}"] = float(values.max()) if len(values) else None
+            worst = ok[list(STEADY)].to_numpy(dtype=float).max(axis=1) if len(ok) else np.array([])
+            whole = ok[list(WHOLE)].to_numpy(dtype=float).max(axis=1) if len(ok) else np.array([])
+            entry.update(median_steady_mm=float(np.median(worst)) if len(worst) else None,
+                         min_steady_mm=float(worst.min()) if len(worst) else None,
+                         max_steady_mm=float(worst.max()) if len(worst) else None,
+                         median_whole_mm=float(np.median(whole)) if len(whole) else None)
             out.append(entry)
         return out
 
