@@ -702,7 +702,6 @@ def check_constructed(model, scenario, config, loop: ClosedLoop | None, region, 
     None when ``count`` is 0.
     """
     layout = _layout(config)
-    sl = layout.slices()
     cfg = config.controllers.nn
     n, m = _dims(config)
     br, bZ, wM, ZM = bounds["br"], bounds["bZ"], bounds["wM"], bounds["ZM"]
@@ -782,7 +781,6 @@ def analyse(model, scenario, config, region, run, q_fit: np.ndarray, dq_fit: np.
     ``fit_residuals`` of the chosen fit and the descriptions.
     """
     fi = config.controllers.nn.friction_input
-    cfg = config.controllers.nn
     pi = plant_parameters(model, config)
     z_fit = {net: network_input(net, q_fit, dq_fit, fi) for net in NETWORKS}
     targets = network_targets(model, q_fit, dq_fit, pi)

@@ -385,7 +385,6 @@ def _plain_note(controllers) -> str:
 
 
 def model_section(inp, store: FigureStore) -> list:
-    s = inp.model_summary
     cc = inp.crosscheck
     worst = max(cc["quantities"].items(), key=lambda kv: kv[1]["max_rel_error"])
     out = [para("1 The model", "H1")]

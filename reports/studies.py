@@ -183,7 +183,7 @@ def _matched(study, sim) -> str | None:
     matched = _median_worst(f, controller="pdg", variant="matched")
     if nn is None or shipped is None:
         return None
-    text = (f"With the NN's own stiffness and damping (Kp = Kv Λ, Kd = Kv) PD + gravity reaches "
+    text = ("With the NN's own stiffness and damping (Kp = Kv Λ, Kd = Kv) PD + gravity reaches "
             + (f"{_mm(matched)}, {matched / nn:.2g}× the NN's {_mm(nn)}" if matched is not None
                else f"nothing: it {_stopped(f, controller='pdg', variant='matched')}")
             + f" ({_mm(shipped)} at its shipped gains)")

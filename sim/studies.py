@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import math
 import time
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -292,7 +291,3 @@ def median_steady(rows) -> dict[str, float] | None:
     if not len(values):
         return None
     return {a: float(v) for a, v in zip(AXES, np.median(values, axis=0))}
-
-
-def finite_or_none(x: float | None) -> float | None:
-    return None if x is None or not math.isfinite(x) else float(x)

@@ -695,8 +695,11 @@ class SweepPlan:
         shape = " x ".join([*([f"{len(s.variants)} variants"] if s.variants else []),
                             *(f"{len(a.values)} ({a.key})" for a in s.grid),
                             *([f"{s.samples} draws ({', '.join(s.random_keys)})"] if s.random else [])]) or "1"
-        lines = [f"sweep {s.name}: {plural(self.points, 'point')} [{shape}] x "
-                 f"{plural(len(s.controllers), 'controller')} ({', '.join(s.controllers)}) = "
+        controllers = f"{plural(len(s.controllers), 'controller')} ({', '.join(s.controllers)})"
+        if any(v.controllers != s.controllers for v in s.variants):
+            controllers = "controllers by variant (" + "; ".join(
+                f"{v.name}: {', '.join(v.controllers)}" for v in s.variants) + ")"
+        lines = [f"sweep {s.name}: {plural(self.points, 'point')} [{shape}] x {controllers} = "
                  f"{plural(len(self.runs), 'run')}; {plural(self.structures, 'compiled loop')}", *self.notes]
         invalid = sum(1 for r in self.runs if r.config is None)
         if invalid:
@@ -1179,7 +1182,6 @@ def run_sweep(plan: SweepPlan, db: str | Path | None = None, *, workers: int | N
         done = database.done() if resume else set()
         todo = [r for r in plan.runs if r.run_key not in done]
         skipped = len(plan.runs) - len(todo)
-        values = {r.run_key: r.values for r in plan.runs}
         quiet = not show_progress or os.environ.get("OSPNN_QUIET") == "1"
         from tqdm import tqdm
 
@@ -1317,7 +1319,9 @@ def write_plots(frame, out_dir: str | Path) -> list[Path]:
 
     * ``<axis>-<controller>.png`` for each numeric axis and controller: every error metric
       (max, last-period max and RMS position error per axis x, y, z in mm; max orientation
-      error in deg) against the axis, one point per completed run;
+      error in deg) against the axis, one point per completed run; for a named grid axis
+      (text values: variants, estimators) the same metrics as bars per value (median over the
+      other axes, whiskers min-max);
     * ``box-<controller>.png`` when the sweep has random axes: box plots of each metric over
       the random draws, one box per grid point (all draws in one box without grid axes).
 
@@ -1337,6 +1341,7 @@ def write_plots(frame, out_dir: str | Path) -> list[Path]:
     random_axes = list(frame.attrs["random_axes"])
     grid_axes = [k for k in frame.attrs["axes"] if k not in random_axes]
     numeric = [k for k in frame.attrs["axes"] if kinds[k] in ("real", "integer")]
+    named = [k for k in grid_axes if kinds[k] in ("text", "flag")]  # variants, estimators, ...
     written = []
     for controller in [c for c in CONTROLLERS if c in set(frame["controller"])]:
         rows = frame[frame["controller"] == controller]
@@ -1362,6 +1367,36 @@ def write_plots(frame, out_dir: str | Path) -> list[Path]:
                 for ax in panels:
                     ax.set_xscale("log")
             fig.suptitle(f"sweep {frame.attrs['name']}: {name} against {key}{note}")
+            path = out / _file_name(f"{key}-{controller}.png")
+            save(fig, path)
+            written.append(path)
+        for key in named:
+            values = list(dict.fromkeys(rows[key]))  # in the spec's order
+            fig = Figure(figsize=(9, 6.5), layout="constrained")
+            panels = fig.subplots(2, 2, sharex=True).ravel()
+            for ax, (family, label) in zip(panels, _FAMILIES):
+                columns = _family_columns(family)
+                width = 0.8 / len(columns)
+                for j, (column, axis) in enumerate(columns):
+                    at = [ok[ok[key] == v][column].dropna().to_numpy() for v in values]
+                    x = np.arange(len(values)) + (j - (len(columns) - 1) / 2) * width
+                    med = [float(np.median(a)) if len(a) else 0.0 for a in at]
+                    err = [[m - (a.min() if len(a) else m) for m, a in zip(med, at)],
+                           [(a.max() if len(a) else m) - m for m, a in zip(med, at)]]
+                    ax.bar(x, med, width * 0.9, yerr=err, color=_AXIS_COLOURS.get(axis, "tab:red"), alpha=0.8,
+                           label=axis or None, error_kw={"lw": 0.8, "capsize": 2})
+                    for i, a in enumerate(at):
+                        if not len(a) and j == 0:  # every run of this value stopped early: said once
+                            ax.text(i, 0, "none completed", ha="center", va="bottom", fontsize=8)
+                ax.set_ylabel(label)
+                ax.grid(True, axis="y", alpha=0.3)
+                if family != "max_orientation_error_deg":
+                    ax.legend(fontsize=8)
+            for ax in panels[2:]:
+                ax.set_xticks(range(len(values)), [str(v) for v in values], rotation=20, fontsize=8)
+                ax.set_xlabel(key)
+            fig.suptitle(textwrap.fill(f"sweep {frame.attrs['name']}: {name} per {key} (median over the other "
+                                       f"axes, whiskers min-max){note}", 110), fontsize=10)
             path = out / _file_name(f"{key}-{controller}.png")
             save(fig, path)
             written.append(path)

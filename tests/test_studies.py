@@ -80,6 +80,15 @@ def test_a_rerun_simulates_nothing_and_keeps_every_row(tiny_studies):
         assert pd_a.equals(pd_b), name
 
 
+def test_named_axes_get_bar_figures(tiny_studies, tmp_path):
+    from ospnn.sim.sweep import write_plots
+
+    _, results, _ = tiny_studies
+    names = {p.name for p in write_plots(results["realtime"].frame, tmp_path)}
+    assert {f"{k}-{c}.png" for k in ("variant", "sensing.estimator") for c in ("id", "pdg", "nn")} <= names
+    assert all((tmp_path / n).stat().st_size > 1000 for n in names)
+
+
 def test_study_cli(tmp_path, capsys):
     assert main(["study", "list"]) == 0
     listed = capsys.readouterr().out

@@ -331,7 +331,7 @@ def test_cli_on_a_cluster_records_failures_as_rows_and_plots(address, tmp_path, 
     assert "unreachable" in unreachable["detail"] and pd.isna(unreachable["diverged"])
     assert pd.isna(unreachable["rms_error_mm_x"])
     files = sorted(p.name for p in plots.iterdir())
-    assert files == ["simulation.blowup_torque-pdg.png", "trajectory.radius-pdg.png"]
+    assert files == ["sensing.estimator-pdg.png", "simulation.blowup_torque-pdg.png", "trajectory.radius-pdg.png"]
     assert all((plots / f).stat().st_size > 10_000 for f in files)
     # the same database again without --resume is refused; with it, nothing is left to run
     assert main(["sweep", str(path), "--scheduler", address]) == 2
