@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ospnn.sim.metrics import AXES
+from ospnn.sim.studies import median_steady, select
 
 NEAR = 2.0
 """"Within 2x": the NN's error at most twice inverse dynamics' (the paper: "about as well")."""
@@ -64,15 +65,11 @@ def _axes(prefix: str, errors: Mapping[str, float] | None, out: dict) -> None:
 
 
 def _median(frame, where: Mapping) -> Mapping[str, float] | None:
-    from ospnn.sim.studies import median_steady, select
-
     rows = select(frame, **where)
     return median_steady(rows) if len(rows) else None
 
 
 def _completed_share(frame, where: Mapping) -> float | None:
-    from ospnn.sim.studies import select
-
     rows = select(frame, **where)
     return float((rows["status"] == "completed").mean()) if len(rows) else None
 
@@ -310,10 +307,10 @@ def evaluate_claims(figures: Mapping[str, float | None]) -> tuple[Claim, ...]:
     return tuple(make(figures) for make in CLAIMS)
 
 
-def compute_claims(study=None, studies: Mapping | None = None, realtime=None, lyapunov=None) -> tuple[Claim, ...]:
-    """:func:`evaluate_claims` of :func:`claim_figures`. ``realtime`` (the report's §4.2
-    comparison) is accepted for symmetry and unused: the real-time claims come from the
-    ``realtime`` study, which varies the model error too."""
+def compute_claims(study=None, studies: Mapping | None = None, lyapunov=None) -> tuple[Claim, ...]:
+    """:func:`evaluate_claims` of :func:`claim_figures`. The real-time claims come from the
+    ``realtime`` and ``observer`` studies (which vary the model error too), not from the report's
+    §4.2 comparison."""
     return evaluate_claims(claim_figures(study, studies, lyapunov))
 
 

@@ -59,6 +59,7 @@ import numpy as np
 
 from ospnn.analysis.evaluate import batch
 from ospnn.core.config import NNConfig
+from ospnn.sim.compiled import dynamic_parameters
 from ospnn.symbolic.problem import NETWORKS, network_inputs, nn_initial_state, nn_layout
 from ospnn.symbolic.trajectory import circle
 
@@ -249,7 +250,7 @@ def fit_ideal_weights(model, config, q: np.ndarray, dq: np.ndarray, ridge: float
     ``V`` defaults to the controller's seeded V0; ``targets`` to :func:`network_targets` at π_plant.
     """
     V = initial_first_layers(config) if V is None else V
-    targets = network_targets(model, q, dq, plant_parameters(model, config)) if targets is None else targets
+    targets = network_targets(model, q, dq, dynamic_parameters(model, config)[0]) if targets is None else targets
     fi = config.controllers.nn.friction_input
     W, res = {}, {}
     for net in NETWORKS:
@@ -419,13 +420,6 @@ def _run_tracking(model, config, scenario, run):
     return r, xdot_d + lam * e + lam_i * eint, xddot_d + lam * e_dot + lam_i * e
 
 
-def plant_parameters(model, config) -> np.ndarray:
-    """π_plant (the plant's dynamic parameters, with any payload)."""
-    from ospnn.symbolic.parameters import plant_dynamic_parameters
-
-    return np.asarray(plant_dynamic_parameters(model.description, config), dtype=float)
-
-
 @dataclass(frozen=True)
 class RunContext:
     """The logged NN run's quantities that every fit shares (:func:`run_context`)."""
@@ -442,7 +436,7 @@ def run_context(model, config, scenario, run) -> RunContext:
     η from the true model at π_plant, Mx at π_plant."""
     if run.s_log is None:
         raise ValueError("the run must be simulated with log_state=True")
-    pi = plant_parameters(model, config)
+    pi = dynamic_parameters(model, config)[0]
     r, xdot_r, xddot_r = _run_tracking(model, config, scenario, run)
     W_hat, V_hat = unpack_weights(run.s_log, _layout(config))
     truth = network_targets(model, run.q, run.dq, pi)
@@ -579,7 +573,7 @@ def closed_loop(model, scenario, config) -> ClosedLoop:
     sl = layout.slices()
     ns = sl["size"]
     ctrl = ctl.controller_function(model, LoopStructure.of(config, "nn"))
-    pi_plant = plant_parameters(model, config)
+    pi_plant = dynamic_parameters(model, config)[0]
     values = ctl.controller_values("nn", config, scenario.circle,
                                    np.asarray(model_dynamic_parameters(model.description, config), dtype=float))
     values["dt"] = 1.0  # s_next − s is then the rate itself (no division by the control period)
@@ -728,7 +722,7 @@ def check_constructed(model, scenario, config, loop: ClosedLoop | None, region, 
     ly = lyapunov_at(loop, built["q"], built["dq"], built["t"], built["s"], Z)
     # ‖w‖ and ‖Z̃‖ at the states (the controller sees the true q̇ here)
     W_hat, V_hat = unpack_weights(built["s"], layout)
-    truth = network_targets(model, built["q"], built["dq"], plant_parameters(model, config))
+    truth = network_targets(model, built["q"], built["dq"], dynamic_parameters(model, config)[0])
     terms = state_terms(config, built["q"], built["dq"], truth, ly["xdot_r"], ly["xddot_r"], W_hat, V_hat)
     we = whole_error(terms, ideal)
     r_norm = np.linalg.norm(ly["r"], axis=1)
@@ -781,7 +775,7 @@ def analyse(model, scenario, config, region, run, q_fit: np.ndarray, dq_fit: np.
     ``fit_residuals`` of the chosen fit and the descriptions.
     """
     fi = config.controllers.nn.friction_input
-    pi = plant_parameters(model, config)
+    pi = dynamic_parameters(model, config)[0]
     z_fit = {net: network_input(net, q_fit, dq_fit, fi) for net in NETWORKS}
     targets = network_targets(model, q_fit, dq_fit, pi)
     learned = unpack_weights(run.s_log[-1], _layout(config))[1] if run.s_log is not None else None

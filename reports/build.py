@@ -26,6 +26,7 @@ from typing import TypeVar
 
 import numpy as np
 
+from ospnn.analysis.claims import compute_claims
 from ospnn.analysis.verify import VerifyResult, run_verify
 from ospnn.core import progress
 from ospnn.core.cache import write_atomic
@@ -34,6 +35,7 @@ from ospnn.reports.inputs import Unavailable, config_toml, crosscheck, versions
 from ospnn.sim.bench import (COMPILED_SECONDS, REFERENCE_SECONDS, SWEEP_NN_SECONDS, SWEEP_RUNS, BenchFigures,
                              run_bench)
 from ospnn.sim.compiled import RunResult
+from ospnn.sim.studies import run_studies
 from ospnn.sim.study import RealtimeComparison, StudySummary, run_realtime, run_study
 from ospnn.symbolic.description import RobotDescription
 from ospnn.symbolic.model import load_model
@@ -174,10 +176,10 @@ def collect(config: Config, out_pdf: Path, *, bench_seconds: tuple[float, float]
                              timings)
     if studies is None:
         studies = _optional("studies", "ospnn.sim.studies.run_studies",
-                            lambda: _run_studies(config, paths["studies"], study_size), timings)
+                            lambda: run_studies(config, paths["studies"], size=study_size), timings)
     if claims is None:
         claims = _optional("claims", "ospnn.analysis.claims.compute_claims",
-                           lambda: _compute_claims(study_summary, studies, realtime, analysis), timings)
+                           lambda: _compute_claims(study_summary, studies, analysis), timings)
     if bench is None:
         bench = timed("benchmark", lambda: run_bench(config, bench_seconds[0], bench_seconds[1], bench_repeats,
                                                          sweep_runs=bench_sweep[0], sweep_nn_seconds=bench_sweep[1]))
@@ -202,19 +204,9 @@ def collect(config: Config, out_pdf: Path, *, bench_seconds: tuple[float, float]
     )
 
 
-def _run_studies(config: Config, out_dir: Path, size: int | None) -> dict:
-    from ospnn.sim.studies import run_studies  # imported here: a missing module is the section's "not available"
-
-    return dict(run_studies(config, out_dir, size=size))
-
-
-def _compute_claims(study: StudySummary, studies, realtime, analysis) -> tuple:
-    from ospnn.analysis.claims import compute_claims
-
-    return tuple(compute_claims(
-        study, {} if isinstance(studies, Unavailable) else studies,
-        None if isinstance(realtime, Unavailable) else realtime,
-        None if isinstance(analysis, Unavailable) else analysis.lyapunov))
+def _compute_claims(study: StudySummary, studies, analysis) -> tuple:
+    return compute_claims(study, {} if isinstance(studies, Unavailable) else studies,
+                          None if isinstance(analysis, Unavailable) else analysis.lyapunov)
 
 
 def _data(part: VerifyResult | RealtimeComparison | Unavailable) -> dict:

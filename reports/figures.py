@@ -153,7 +153,7 @@ def robot_figure(description, q, scenario) -> Figure:
         ax.scatter(*ee, s=22, color="C3", marker="D", depthshade=False, label=f"frame '{description.frame}'")
         c = np.asarray(scenario.centre_m, dtype=float)
         s = np.linspace(0, 2 * np.pi, 200)
-        plane = getattr(scenario, "plane", "xy")
+        plane = scenario.plane
         i, j2 = ("xyz".index(plane[0]), "xyz".index(plane[1]))
         circle = np.repeat(c[None, :], len(s), axis=0)
         circle[:, i] += scenario.radius_m * np.cos(s)

@@ -23,6 +23,7 @@ from ospnn.reports.pdf import (
     TEXT_WIDTH, FigureStore, _escape, contents, figure_block, not_available, num, para, plain, spacer, styles, table,
 )
 from ospnn.sim.metrics import AXES, AxisErrors, RunMetrics
+from ospnn.sim.studies import STUDIES
 from ospnn.symbolic.problem import CONTROLLER_NAMES, CONTROLLERS
 
 
@@ -217,7 +218,6 @@ def detail_table(controllers: Mapping[str, RunMetrics], velocity: bool = False) 
 # ----------------------------------------------------------------------------- small helpers
 
 ROBOT_NAMES = {"puma560": "PUMA 560", "ur5": "UR5", "panda": "Franka Panda"}
-STUDY_ORDER = ("payload", "model-error", "matched-gains", "ablation", "seeds", "friction-input", "realtime")
 """The studies in report order (:data:`ospnn.sim.studies.STUDIES`; kept here so the report needs no sim import
 to lay out a section whose input is missing)."""
 
@@ -473,6 +473,11 @@ LYAPUNOV_ROWS = (
     ("bZ", "b_Z̃ = sqrt(w_M/κ + Z_M²/4) + Z_M/2 (57)", "–"),
     ("max_r_norm_post_transient", "largest ‖r‖ after the transient", "m/s, rad/s"),
     ("max_Z_tilde_norm", "largest ‖Z̃‖ along the run", "–"),
+    ("br_over_max_r", "b_r / largest ‖r‖ (how loose b_r is)", "–"),
+)
+LYAPUNOV_DETAIL_ROWS = (
+    ("wM_post_transient", "largest ‖w‖ after the transient", "N, N m"),
+    ("max_eta_norm", "largest ‖η‖ along the run", "N, N m"),
 )
 LYAPUNOV_FRACTIONS = (
     ("fraction_r_within_br", "samples with ‖r‖ ≤ b_r (after the transient)"),
@@ -483,30 +488,6 @@ LYAPUNOV_FRACTIONS = (
 )
 
 
-def _ly(ly, *names):
-    """A Lyapunov figure by any of its names (attribute first, then the record), or None."""
-    for n in names:
-        v = getattr(ly, n, None)
-        if v is None:
-            v = ly.detail.get(n) if isinstance(getattr(ly, "detail", None), Mapping) else None
-        if v is not None:
-            return v
-    return None
-
-
-def _tightness(ly) -> float | None:
-    ratio = _ly(ly, "br_over_max_r")
-    if ratio is None and ly.max_r_norm_post_transient and math.isfinite(ly.br):
-        ratio = ly.br / ly.max_r_norm_post_transient
-    return None if ratio is None else float(ratio)
-
-
-def _lyapunov_known() -> set[str]:
-    return {k for k, _, _ in LYAPUNOV_ROWS} | {k for k, _ in LYAPUNOV_FRACTIONS} | {
-        "fit_residuals", "br_over_max_r", "transient_s", "samples_outside", "fit", "plain_fit", "tightest_bZ_fit",
-        "family", "constructed_states"}
-
-
 def lyapunov_section(inp, store: FigureStore) -> list:
     out = [para("3 Lyapunov bounds (55)–(57) and how tight they are", "H1")]
     res = _avail(inp.analysis)
@@ -514,43 +495,33 @@ def lyapunov_section(inp, store: FigureStore) -> list:
         out.append(not_available(inp.analysis.reason))
         return out
     ly = res.lyapunov
-    ratio = _tightness(ly)
+    ratio = ly.br_over_max_r
     text = (f"The ultimate bound b_r = {num(ly.br)} holds for {pct(ly.fraction_r_within_br)} of the samples "
             f"after the transient")
     if ratio is not None:
         text += f", but the largest ‖r‖ is {num(ly.max_r_norm_post_transient)}: the bound is {num(ratio, 2)}× too " \
                 "large to say anything about tracking accuracy"
     text += f"; b_Z̃ = {num(ly.bZ)} holds for {pct(ly.fraction_Z_within_bZ)}."
-    fit, plain_fit, family = getattr(ly, "fit", None), getattr(ly, "plain_fit", None), getattr(ly, "family", ())
-    if fit is not None and family:
-        text += (f" This b_r is the tightest over a family of {len(family)} ideal-weight fits (first layer "
-                 f"'{fit.first_layer}', ridge {num(fit.ridge)})")
-        if plain_fit is not None:
-            text += f"; the plain fit gives b_r = {num(plain_fit.br)}"
-        text += "."
-    cs = getattr(ly, "constructed", None)
-    if cs is not None and cs.count_outside:
+    fit, family = ly.fit, ly.family
+    text += (f" This b_r is the tightest over a family of {len(family)} ideal-weight fits (first layer "
+             f"'{fit.first_layer}', ridge {num(fit.ridge)}); the plain fit gives b_r = {num(ly.plain_fit.br)}.")
+    cs = ly.constructed
+    if cs.count_outside:
         text += (f" At {cs.count_outside} constructed states outside the bound set V̇ < 0 at "
                  f"{pct(cs.fraction_Vdot_negative)} (worst V̇ {num(cs.worst_Vdot)}).")
     out.append(answer(text))
     d = ly.to_dict()
-    rows = [[label, unit, num(d.get(k))] for k, label, unit in LYAPUNOV_ROWS if k in d]
-    if ratio is not None:
-        rows.append(["b_r / largest ‖r‖ (how loose b_r is)", "–", num(ratio, 3)])
-    rows += [[label, "%", pct(d.get(k))[:-2] if d.get(k) is not None else "–"] for k, label in LYAPUNOV_FRACTIONS
-             if k in d]
-    # figures added by later versions of the analysis, shown as they come
-    extra = [(k, v) for k, v in d.items() if k not in _lyapunov_known() and isinstance(v, Real)
-             and not isinstance(v, bool) and k not in ("fit_samples", "ridge", "run_duration_s", "r_consistency")]
-    rows += [[k.replace("_", " "), "", num(v)] for k, v in extra]
+    rows = [[label, unit, num(d[k])] for k, label, unit in (*LYAPUNOV_ROWS, *LYAPUNOV_DETAIL_ROWS)]
+    rows += [[label, "%", pct(d[k])[:-2] if d[k] is not None else "–"] for k, label in LYAPUNOV_FRACTIONS]
+    rows.append(["ideal-weight fits in the family", "", str(len(family))])
     out.append(KeepTogether([
         table([["quantity", "unit", "value"]], rows, col_widths=[TEXT_WIDTH - 5.6 * cm, 2.6 * cm, 3 * cm],
               numeric_from=2, wrap_text=True),
-        caption("Table 3.1.", f"The bounds (55)–(57) from one fit of the ideal weights and one NN run "
-                f"(transient: the first {ly.transient_s:g} s), and how often the run respects them. "
-                + str(ly.detail.get("assumption", "")) if isinstance(ly.detail, Mapping) else ""),
+        caption("Table 3.1.", f"The bounds (55)–(57) for the tightest of the {len(family)} ideal-weight fits and one "
+                f"NN run (transient: the first {ly.transient_s:g} s), and how often the run respects them. "
+                + str(ly.detail.get("assumption", ""))),
     ]))
-    if family:
+    if family:  # the analysis always fits a family; kept for a hand-made LyapunovFigures without one
         shown = sorted(family, key=lambda f: f.br)[:8]
         out.append(KeepTogether([
             table([["first layer", "ridge (–)", "Z_M (–)", "w_M (N, N m)", "b_r (m/s, rad/s)", "b_Z̃ (–)",
@@ -715,11 +686,7 @@ def studies_section(inp, store: FigureStore) -> list:
     if isinstance(studies, Unavailable):
         out.append(not_available(studies.reason))
         return out
-    try:
-        from ospnn.sim.studies import STUDIES as order
-    except Exception:  # noqa: BLE001 - the layout does not need the module
-        order = STUDY_ORDER
-    names = list(order) + [n for n in studies if n not in order]
+    names = list(STUDIES) + [n for n in studies if n not in STUDIES]
     done = [n for n in names if n in studies]
     runs = sum(len(studies[n].frame) for n in done)
     out.append(answer(f"{len(done)} of {len(names)} studies in this report, {runs} runs; the figure of merit is "
@@ -787,10 +754,7 @@ def realtime_section(inp, store: FigureStore) -> list:
         text += " Diverged: " + ", ".join(f"{CONTROLLER_NAMES[c]} with {e}" for e, c in diverged) + "."
     out.append(answer(text))
     from ospnn.core.config import with_scenario
-    try:
-        line = retuned_gains_line(inp.config, with_scenario(inp.config, "realtime-observer-retuned"))
-    except Exception:  # noqa: BLE001 - the note is optional
-        line = None
+    line = retuned_gains_line(inp.config, with_scenario(inp.config, "realtime-observer-retuned"))
     note = ("Our scenario 'realtime': encoder quantisation, one sample of delay and NN gains lowered so that "
             "every estimator stays stable (the paper also lowered Kv).")
     if line and any(e.startswith("model-observer,") for e in rt.estimators):

@@ -36,7 +36,7 @@ from ospnn.core import progress
 from ospnn.core.config import Config, with_scenario
 from ospnn.sim.metrics import AXES
 from ospnn.sim.sweep import (
-    SWEEPS_DIR, SweepSpec, SweepSpecError, dask_client, load_spec, plan_sweep, read_sweep, run_sweep,
+    SWEEPS_DIR, SweepDatabase, SweepSpec, SweepSpecError, dask_client, load_spec, plan_sweep, read_sweep, run_sweep,
 )
 
 STUDIES: tuple[str, ...] = ("payload", "model-error", "matched-gains", "ablation", "seeds", "friction-input",
@@ -201,7 +201,7 @@ def run_studies(config: Config, out_dir: str | Path, names: Sequence[str] = STUD
             start = time.perf_counter()
             keys = {r.run_key for r in plan.runs}
             # resume: only runs not yet recorded need the cluster
-            done = _recorded(db) & keys
+            done = _recorded(db, plan.spec) & keys
             if len(done) < len(keys):
                 run_sweep(plan, db, client=cluster(), resume=True, show_progress=show_progress)
             recorded = read_sweep(db)
@@ -221,16 +221,15 @@ def run_studies(config: Config, out_dir: str | Path, names: Sequence[str] = STUD
     return results
 
 
-def _recorded(db: Path) -> set[str]:
-    import sqlite3
-
+def _recorded(db: Path, spec: SweepSpec) -> set[str]:
+    """Run keys already in ``db`` (none when it does not exist yet)."""
     if not db.is_file():
         return set()
-    with contextlib.closing(sqlite3.connect(db)) as conn:
-        try:
-            return {r[0] for r in conn.execute("SELECT run_key FROM runs")}
-        except sqlite3.DatabaseError:
-            return set()
+    database = SweepDatabase(db, spec, resume=True)
+    try:
+        return database.done()
+    finally:
+        database.close()
 
 
 def _set_aside_if_other(db: Path, plan) -> None:

@@ -297,10 +297,11 @@ def test_claims_cover_every_input_and_serialise(tiny_studies):
 
 
 def test_each_verdict_is_computed_from_its_figures(tiny_studies):
+    """A claim's recorded figures alone (what .data.json holds beside it) give its verdict again."""
     figures = _figures(tiny_studies)
     for claim in evaluate_claims(figures):
-        again = {c.id: c for c in evaluate_claims({**figures, **claim.figures})}[claim.id]
-        assert again.holds == claim.holds and again.value == claim.value
+        again = {c.id: c for c in evaluate_claims(claim.figures)}[claim.id]
+        assert again.holds == claim.holds and again.value == claim.value, claim.id
 
 
 def _base_figures():
