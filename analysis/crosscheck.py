@@ -60,6 +60,7 @@ CROSSCHECK_QUANTITIES = {
     "Mx": "operational inertia J⁻ᵀ M J⁻¹, kg (m²)",
     "gx": "operational gravity J⁻ᵀ g, N (m)",
 }
+"""The quantities compared with Pinocchio's numerics: name -> what it is (Pinocchio's function), unit."""
 
 
 def crosscheck(model, count: int = 50, seed: int = 0) -> CrossCheck:

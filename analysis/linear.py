@@ -205,6 +205,9 @@ def closed_loop_poles(L) -> np.ndarray:
 
 
 def is_stable(L) -> bool:
+    """Whether the unity negative feedback loop around ``L`` is stable: every closed-loop pole
+    inside the unit circle (sampled ``L``) or in the open left half-plane (continuous).
+    """
     p = closed_loop_poles(L)
     return bool(np.all(np.abs(p) < 1.0) if L.isdtime() else np.all(p.real < 0))
 

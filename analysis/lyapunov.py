@@ -109,6 +109,7 @@ class FitSummary(Result):
     """The worst network's RMS residual / RMS target over the fit samples (dimensionless)."""
 
     def describe(self) -> str:
+        """The fit's first layer and ridge weight, in words."""
         return f"first layer {self.first_layer}, relative ridge {self.ridge:g}"
 
 
@@ -330,10 +331,12 @@ class IdealWeights:
         return float(np.sqrt(sum(np.sum(self.W[n] ** 2) + np.sum(self.V[n] ** 2) for n in NETWORKS)))
 
     def describe(self) -> str:
+        """The fit's first layer and ridge weight, in words."""
         return f"first layer {self.first_layer}, relative ridge {self.ridge:g}"
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
+    """The logistic sigmoid 1 / (1 + exp(−x)) of the networks' hidden layer, elementwise."""
     return 1.0 / (1.0 + np.exp(-x))
 
 
@@ -709,6 +712,7 @@ def _fraction(mask: np.ndarray) -> float | None:
 
 
 def default_transient(config) -> float:
+    """The transient left out of the bound checks (s): the trajectory's ramp plus one period."""
     return float(config.trajectory.ramp_time + config.trajectory.period)
 
 
@@ -861,6 +865,7 @@ def _columns(function, *args, outputs: int | None = None) -> list[np.ndarray]:
 
 
 def ca_dm(a):
+    """A numpy array as a CasADi ``DM`` (contiguous, as CasADi needs)."""
     import casadi as ca
 
     return ca.DM(np.ascontiguousarray(a))

@@ -107,6 +107,7 @@ class Region:
 
     @property
     def n(self) -> int:
+        """Number of joints."""
         return self.centres.shape[1]
 
     def box(self, index: int) -> tuple[np.ndarray, np.ndarray]:

@@ -88,7 +88,7 @@ class LinearAnalysis(Result):
 
 @dataclass(frozen=True)
 class VerifyResult(Result):
-    """Everything ``ospnn verify`` computes; :meth:`to_dict` is its JSON structure."""
+    """Everything ``ospnn verify`` computes; :meth:`~ospnn.core.results.Result.to_dict` is its JSON structure."""
 
     region: RegionSummary
     """The region the properties are claimed on."""

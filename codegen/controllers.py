@@ -123,6 +123,7 @@ class ExternalReference:
 
     @classmethod
     def symbols(cls, m: int) -> ExternalReference:
+        """Symbols of the reference input for ``m`` task rows: ``ref`` and its views."""
         ref = ca.SX.sym("ref", cls.size(m))
         return cls(ref, ref[0:3], ca.reshape(ref[3:12], 3, 3), ref[12:12 + m], ref[12 + m:12 + 2 * m])
 
@@ -511,7 +512,8 @@ def observe_layout(structure: LoopStructure) -> ParameterLayout:
 
 
 def observe(model: SymbolicModel, structure: LoopStructure) -> ParametricFunction:
-    """observe(q, t, p) -> (x, xd, e): true position (m), desired position (m), pose error (m, rad)."""
+    """The loop's observation Function ``observe(q, t, p) -> (x, xd, e)``: the true position (m),
+    the desired position (m) and the pose error (m, rad)."""
     layout = observe_layout(structure)
     q, t = ca.SX.sym("q", model.nv), ca.SX.sym("t")
     p, v = layout.symbols()

@@ -128,6 +128,7 @@ class ExportSpec:
         return f"ospnn_{self.name}"
 
     def to_dict(self) -> dict:
+        """The request as JSON-ready data (``ospnn-export.json``)."""
         return {"controller": self.controller, "estimator": self.estimator, "real": self.real,
                 "reference": self.reference, "name": self.name}
 

@@ -78,6 +78,7 @@ class Entry:
 
     @property
     def size(self) -> int:
+        """Numbers in the entry (rows × columns)."""
         return self.shape[0] * self.shape[1]
 
 
@@ -103,6 +104,7 @@ class ParameterLayout:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """The entries' names, in layout order."""
         return tuple(e.name for e in self.entries)
 
     @property
@@ -207,10 +209,12 @@ def dynamic_parameter_count(model: SymbolicModel) -> int:
 
 
 def scalar(name: str, unit: str = "", doc: str = "") -> Entry:
+    """An entry of one number (``unit`` and ``doc`` as in :class:`Entry`)."""
     return Entry(name, (1, 1), unit, doc)
 
 
 def vector(name: str, n: int, unit: str = "", doc: str = "") -> Entry:
+    """An entry of ``n`` numbers, a column (``unit`` and ``doc`` as in :class:`Entry`)."""
     return Entry(name, (n, 1), unit, doc)
 
 

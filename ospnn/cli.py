@@ -520,6 +520,9 @@ def _cmd_cache(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``ospnn`` argument parser: every command and option (the command-line reference
+    of the documentation is generated from it).
+    """
     parser = argparse.ArgumentParser(
         prog="ospnn",
         description="Operational-space NN adaptive motion control: models, simulation, analysis.",

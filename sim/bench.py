@@ -106,6 +106,7 @@ class InstructionGrowth(Result):
 
     @classmethod
     def of(cls, nominal: int, parametric: int) -> InstructionGrowth:
+        """From the two counts; the ratio is infinite for a nominal count of zero."""
         return cls(int(nominal), int(parametric), parametric / nominal if nominal else float("inf"))
 
 
@@ -158,6 +159,7 @@ class MujocoPeerBench(Result):
 
     @property
     def measured(self) -> bool:
+        """Whether the peer ran (``status`` is ``"measured"``), so its figures are numbers."""
         return self.status == "measured"
 
 
@@ -206,7 +208,7 @@ def export_bench(config: Config, steps: int = EXPORT_STEPS) -> ExportBench:
 
 @dataclass(frozen=True)
 class BenchFigures(Result):
-    """The figures of ``ospnn bench`` (``ospnn bench --json`` prints :meth:`to_dict`)."""
+    """The figures of ``ospnn bench`` (``ospnn bench --json`` prints :meth:`~ospnn.core.results.Result.to_dict`)."""
 
     control_rate_hz: float
     """Control rate of the measured loops (Hz)."""

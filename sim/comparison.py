@@ -83,6 +83,7 @@ class GroupSummary(Result):
 
     @property
     def controller(self) -> str:
+        """The group's controller id."""
         return str(self.group["controller"])
 
 

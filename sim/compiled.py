@@ -146,29 +146,49 @@ class RunResult:
     """One closed-loop run. Arrays are per logged sample (SI units)."""
 
     controller: str
-    t: np.ndarray          # (N,) s
-    q: np.ndarray          # (N, n) rad
-    dq: np.ndarray         # (N, n) rad/s
-    dq_hat: np.ndarray     # (N, n) rad/s, the velocity the controller saw
-    x: np.ndarray          # (N, 3) m, end-effector position
-    xd: np.ndarray         # (N, 3) m, desired position
-    e: np.ndarray          # (N, 6) m, rad: pose error xd - x
-    tau: np.ndarray        # (N, n) N m
-    diag: np.ndarray       # (N, 9): ‖Ŵ‖ M, B, g, f; ‖V̂‖ M, B, g, f; ‖r‖
+    """The controller's id (``id``, ``pdg``, ``nn``, or ``zero`` for the zero-torque loop)."""
+    t: np.ndarray
+    """(N,) time (s)."""
+    q: np.ndarray
+    """(N, n) joint positions (rad)."""
+    dq: np.ndarray
+    """(N, n) joint velocities (rad/s)."""
+    dq_hat: np.ndarray
+    """(N, n) the velocity the controller saw (rad/s): the estimator's output."""
+    x: np.ndarray
+    """(N, 3) end-effector position (m)."""
+    xd: np.ndarray
+    """(N, 3) desired position (m)."""
+    e: np.ndarray
+    """(N, 6) pose error xd − x (m, then rad: the rotation vector)."""
+    tau: np.ndarray
+    """(N, n) applied joint torques (N m)."""
+    diag: np.ndarray
+    """(N, 9) diagnostics: ‖Ŵ‖ of the M, B, g, f networks, ‖V̂‖ of the same, ‖r‖ (zero for the
+    controllers without them)."""
     status: str
+    """Why the loop stopped: ``"completed"``, ``"torque blow-up"``, ``"non-finite value"``,
+    ``"joint-limit excursion"``."""
     t_stop: float
+    """Time at which the loop stopped (s)."""
     detail: str
+    """The stop's detail (the joint and the value), empty for a completed run."""
     s_final: np.ndarray
+    """The controller's state at the end (integral, NN weights)."""
     wall_s: float
+    """Wall-clock time of the run (s)."""
     meta: dict = field(default_factory=dict)
+    """The library's build folder, whether it was compiled for this run, whether it is baked."""
     s_log: np.ndarray | None = None
     """(N, ns) controller state at the logged instants, when requested (``log_state=True``)."""
 
     @property
     def diverged(self) -> bool:
+        """Whether the loop stopped before the end (any status but ``"completed"``)."""
         return self.status != "completed"
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """The logged arrays and the final controller state by name (what ``npz`` files hold)."""
         return {k: getattr(self, k) for k in ("t", "q", "dq", "dq_hat", "x", "xd", "e", "tau", "diag", "s_final")}
 
 

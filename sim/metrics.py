@@ -17,6 +17,7 @@ from ospnn.sim.compiled import RunResult
 from ospnn.symbolic.problem import CONTROLLER_NAMES, CONTROLLERS, DIAGNOSTICS, diag_index
 
 AXES = ("x", "y", "z")
+"""The Cartesian axes of the end-effector position, in order."""
 
 AXIS_FAMILIES = ("steady_max_abs_error_mm", "max_abs_error_mm", "rms_error_mm")
 """The per-axis error figures of :class:`RunMetrics` (mm): last period's maximum, whole run's, RMS."""

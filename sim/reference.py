@@ -78,12 +78,14 @@ class Robot:
         self.friction = friction
 
     def pose_J(self, q):
+        """End-effector position (m), rotation and frame Jacobian (LOCAL_WORLD_ALIGNED) at ``q``."""
         pin.framesForwardKinematics(self.model, self.data, q)
         pose = self.data.oMf[self.fid]
         J = pin.computeFrameJacobian(self.model, self.data, q, self.fid, pin.LOCAL_WORLD_ALIGNED)
         return pose.translation.copy(), pose.rotation.copy(), J
 
     def mass(self, q):
+        """The joint-space inertia M(q) (Pinocchio's crba, symmetrised)."""
         M = pin.crba(self.model, self.data, q)
         return np.triu(M) + np.triu(M, 1).T
 
@@ -106,12 +108,15 @@ class Robot:
         return Mx, Jbar.T @ C @ dq - Mx @ Jdot @ dq, Jbar.T @ g, np.eye(len(M)) - J.T @ Jbar.T
 
     def gravity(self, q):
+        """The gravity torque g(q) (N m)."""
         return pin.computeGeneralizedGravity(self.model, self.data, q)
 
     def coriolis(self, q, dq):
+        """The Coriolis matrix C(q, q̇)."""
         return pin.computeCoriolisMatrix(self.model, self.data, q, dq)
 
     def acceleration(self, q, dq, tau):
+        """The joint acceleration (aba) under ``tau`` less eq. (6)'s friction at ``dq``."""
         return pin.aba(self.model, self.data, q, dq, tau - friction_torque(dq, self.friction))
 
 
@@ -255,6 +260,9 @@ def plant_model(model: pin.Model, config: Config) -> pin.Model:
 
 @dataclass(frozen=True)
 class Circle:
+    """The reference circle in numpy: centre, radius (m), period and ramp (s), the plane's
+    orthonormal axes ``a``, ``b`` and the desired rotation ``R``.
+    """
     centre: np.ndarray
     radius: float
     period: float
@@ -282,6 +290,9 @@ class Circle:
 
 
 def make_circle(robot: Robot, config: Config) -> Circle:
+    """The configured circle for this robot: centred on the frame's position at
+    ``trajectory.centre_configuration``, the desired orientation the one there.
+    """
     tr = config.trajectory
     p, R, _ = robot.pose_J(np.asarray(tr.centre_configuration, dtype=float))
     a, b = (np.array(v) for v in PLANES[tr.plane])
@@ -289,6 +300,7 @@ def make_circle(robot: Robot, config: Config) -> Circle:
 
 
 def pose_error(robot: Robot, q, p_d, R_d):
+    """The pose error (position m, rotation vector of R_d Rᵀ rad) at ``q`` and the Jacobian there."""
     p, R, J = robot.pose_J(q)
     return np.concatenate([p_d - p, pin.log3(R_d @ R.T)]), J
 

@@ -28,6 +28,9 @@ class PlantStepError(OspnnError, ValueError):
 
 @dataclass(frozen=True)
 class Scenario:
+    """A configured trajectory made ready to run: the circle, the initial state solved by inverse
+    kinematics, the joint path along one revolution and what was checked along it.
+    """
     circle: Circle
     q0: np.ndarray
     """Initial joint configuration (rad): inverse kinematics of the circle's start point."""
@@ -106,6 +109,14 @@ def outside_limits(description, q: np.ndarray) -> int | None:
 
 
 def make_circle(model: SymbolicModel, config: Config) -> Circle:
+    """The configured circle for ``model``, checked at its centre.
+
+    Raises
+    ------
+    ScenarioError
+        The centre configuration has the wrong size, lies outside the joint limits or is
+        near-singular.
+    """
     cfg = config.trajectory
     q_c = np.asarray(cfg.centre_configuration, dtype=float)
     if q_c.shape != (model.nv,):

@@ -106,14 +106,17 @@ class RobotDescription:
 
     @property
     def nq(self) -> int:
+        """Size of the configuration vector q."""
         return self.pin_model.nq
 
     @property
     def nv(self) -> int:
+        """Size of the velocity vector q̇ (the joints' count; nq = nv for the accepted robots)."""
         return self.pin_model.nv
 
     @property
     def frame_id(self) -> int:
+        """Pinocchio's index of the end-effector frame."""
         return self.pin_model.getFrameId(self.frame)
 
 

@@ -194,6 +194,7 @@ class SymbolicModel:
     # -- helpers -------------------------------------------------------------------------
     @property
     def nv(self) -> int:
+        """Number of joints (the velocity vector's size)."""
         return self.description.nv
 
     @property

@@ -135,7 +135,7 @@ class ConsistencyReport(Result):
 
 @dataclass(frozen=True)
 class ModelSummary(Result):
-    """What ``ospnn model`` prints (``--json``: :meth:`to_dict`) and the report's model section reads."""
+    """What ``ospnn model`` prints (``--json``: :meth:`~ospnn.core.results.Result.to_dict`) and the report's model section reads."""
 
     robot: str
     """The robot's name (the URDF's)."""

@@ -42,6 +42,7 @@ class Circle:
         return self.ramp_time != 0
 
     def start_point(self) -> np.ndarray:
+        """Where the circle starts: centre + radius · a (m)."""
         return self.centre + self.radius * self.a
 
 
@@ -64,6 +65,7 @@ class SymbolicCircle:
 
     @property
     def ramped(self) -> bool:
+        """Whether the angular speed ramps up (a ramp time is given)."""
         return self.ramp_time is not None
 
 

@@ -537,7 +537,8 @@ class SensingConfig(_Section):
     kalman_jerk_std: Annotated[Number, _positive()] = 200.0
     """Process noise of the Kalman filter: standard deviation of the jerk (rad/s^3)."""
     observer_bandwidth_hz: Annotated[Number, _positive()] = 50.0
-    """Model-based observer: both error poles at z = exp(-2 pi f T)."""
+    """Bandwidth f of the model-based observer (Hz): each joint's three error poles at
+    z = exp(-2 pi f T), a triple pole (T the control period)."""
     observer_poles: Annotated[
         Numbers, _length(3, "position, velocity, disturbance", empty_ok=True), AfterValidator(_inside_unit_circle)
     ] = ()

@@ -10,21 +10,29 @@ in ospnn. A failed check or a diverged run is not an error: it is a result (exit
 
 The kinds live next to what raises them:
 
-=========================================  ==========================================
-``ospnn.core.config.ConfigError``          a configuration key or value
-``ospnn.symbolic.ModelError``              the robot description (URDF, frame, drives)
-``ospnn.symbolic.ModelInputError``         a numeric input's shape or finiteness
-``ospnn.symbolic.SingularPoseError``       a near-singular Jacobian at a requested pose
-``ospnn.symbolic.model.OperationalSpaceError``  operational-space terms of a robot with nv != 6
-``ospnn.symbolic.native.NativeBuildError`` building or running the native component
-``ospnn.codegen.pipeline.CodegenError``    generating, compiling or loading C
-``ospnn.sim.scenario.ScenarioError``       a trajectory that cannot be tracked
-``ospnn.analysis.region.RegionError``      a verification region or its sampling
-``ospnn.codegen.export.ExportError``       an export request (controller, estimator, output folder, ...)
-:class:`OutputPathError`                   an output file or folder that cannot be used
-:class:`WriteError`                        an output that cannot be written (no space, read-only, ...)
-:class:`SizeError`                         a requested size above its limit (steps, rows, runs, bytes)
-=========================================  ==========================================
+=====================================================  =============================================================
+:class:`ospnn.core.config.ConfigError`                 a configuration key or value
+:class:`ospnn.symbolic.ModelError`                     the robot description (URDF, frame, drives)
+:class:`ospnn.symbolic.ModelInputError`                a numeric input's shape or finiteness
+:class:`ospnn.symbolic.SingularPoseError`              a near-singular Jacobian at a requested pose
+:class:`ospnn.symbolic.model.OperationalSpaceError`    a robot with fewer joints than task rows (nv < task_dim)
+:class:`ospnn.symbolic.native.NativeBuildError`        building or running the native component
+:class:`ospnn.codegen.pipeline.CodegenError`           generating, compiling or loading C
+:class:`ospnn.codegen.export.ExportError`              an export request (controller, estimator, output folder, ...)
+:class:`ospnn.sim.scenario.ScenarioError`              a trajectory that cannot be tracked
+:class:`ospnn.sim.scenario.PlantStepError`             a plant too stiff for the RK4 step within the allowed substeps
+:class:`ospnn.sim.compiled.LoopMismatchError`          a run's rates disagreeing with its compiled loop's
+:class:`ospnn.sim.compiled.ShortRunError`              a run too short to mean anything
+:class:`ospnn.sim.sweep.SweepSpecError`                a sweep spec (key, axis, value, distribution)
+:class:`ospnn.sim.sweep.SweepError`                    a sweep's database or cluster
+:class:`ospnn.sim.comparison.StudyError`               an unknown study or a size that does not apply
+:class:`ospnn.sim.tune.TuneSpecError`                  a tuning spec (space, budget, cases)
+:class:`ospnn.sim.peers.PeerUnavailable`               a benchmark peer that is not installed
+:class:`ospnn.analysis.region.RegionError`             a verification region or its sampling
+:class:`OutputPathError`                               an output file or folder that cannot be used
+:class:`WriteError`                                    an output that cannot be written (no space, read-only, ...)
+:class:`SizeError`                                     a requested size above its limit (steps, rows, runs, bytes)
+=====================================================  =============================================================
 """
 
 from __future__ import annotations

@@ -253,6 +253,7 @@ class SweepDatabase:
 
     @contextlib.contextmanager
     def transaction(self):
+        """One ``BEGIN IMMEDIATE`` transaction: committed when the block ends, rolled back on an error."""
         self.conn.execute("BEGIN IMMEDIATE")
         try:
             yield
@@ -278,6 +279,7 @@ class SweepDatabase:
                           f"{'free some space, then ' if 'full' in text else ''}{self.resume_hint}")
 
     def count(self) -> int:
+        """Rows recorded."""
         return self.conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
 
     def done(self) -> set[str]:
@@ -306,6 +308,7 @@ class SweepDatabase:
         return cur.rowcount == 1
 
     def close(self) -> None:
+        """Close the connection."""
         self.conn.close()
 
 

@@ -40,6 +40,7 @@ class SweepRun:
     """Why the configuration is invalid (the :class:`ConfigError`), else empty."""
 
     def task(self) -> RunTask:
+        """The run as a worker's task (the resolved configuration as a dictionary)."""
         assert self.config is not None
         return RunTask(self.run_key, self.controller, self.config.to_dict())
 
@@ -50,6 +51,7 @@ def run_key(config: Config, controller: str) -> str:
 
 
 def run_structure(config: Config, controller: str) -> tuple:
+    """What one compiled loop serves: robot, frame and :class:`~ospnn.codegen.layout.LoopStructure`."""
     return (config.model.robot, config.model.frame, LoopStructure.of(config, controller))
 
 
@@ -66,6 +68,7 @@ class SweepPlan:
     """One line per structural grid axis (each value is one more compiled loop)."""
 
     def describe(self) -> str:
+        """The plan in one line: points, controllers, runs and compiled loops."""
         s = self.spec
         shape = " x ".join([*([f"{len(s.variants)} variants"] if s.variants else []),
                             *(f"{len(a.values)} ({a.key})" for a in s.grid),

@@ -261,6 +261,7 @@ class GridAxis:
 
     @property
     def structural(self) -> bool:
+        """Whether the axis's key changes the generated C (a structural key)."""
         return self.key in STRUCTURAL_KEYS or self.key in ZERO_STRUCTURAL_KEYS
 
 
@@ -272,6 +273,7 @@ class CountAxis(GridAxis):
     start: int = 0
 
     def resized(self, count: int) -> CountAxis:
+        """The same axis with ``count`` values from ``start``."""
         return CountAxis(self.key, tuple(range(self.start, self.start + count)), self.kind, self.start)
 
 
@@ -573,6 +575,7 @@ class SweepSpec:
 
     @property
     def random_keys(self) -> tuple[str, ...]:
+        """The random axes' keys, in spec order."""
         return tuple(a.key for a in self.random)
 
     @property

@@ -81,6 +81,7 @@ def benchmark_tune(config: Config | None = None, trials_per_controller: int = 8,
 
 
 def format_tune_benchmark(b: TuneBenchmark) -> str:
+    """The benchmark in one line, with the verdict against the speed-up target."""
     verdict = "meets" if b.speedup >= SPEEDUP_TARGET else "misses"
     return (f"tuning of {b.trials} trials ({b.duration_s:g} s runs): {b.serial_s:.2f} s on 1 worker, {b.parallel_s:.2f} s "
             f"on {b.workers} ({b.trials_per_s:.1f} trials/s, speed-up {b.speedup:.2f}, {verdict} the target "

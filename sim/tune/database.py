@@ -143,6 +143,7 @@ class TuneDatabase:
 
     def add_held_out(self, study: str, trial: int, label: str, status: str, value_mm: float | None,
                      detail: str) -> None:
+        """Record one held-out run of a trial (kept if already recorded)."""
         with self._writing():
             self.conn.execute("INSERT OR IGNORE INTO held_out VALUES (?, ?, ?, ?, ?, ?)",
                               (study, label, trial, status, value_mm, detail))
@@ -157,6 +158,7 @@ class TuneDatabase:
                              "it are kept: rerun with --resume") from None
 
     def close(self) -> None:
+        """Close the connection."""
         self.conn.close()
 
 

@@ -159,6 +159,15 @@ def _ask(spec: TuneSpec, dims: Sequence[Dimension], finished, first: int, count:
 
 
 def check_tune_arguments(setting: str, workers: int | None) -> None:
+    """Check the command's setting and worker count before anything starts.
+
+    Raises
+    ------
+    TuneSpecError
+        An unknown setting.
+    SweepError
+        Fewer than one worker.
+    """
     from ospnn.sim.tune.spec import TuneSpecError
 
     if setting not in SETTINGS:

@@ -128,6 +128,7 @@ class Case(_Table):
     label: str
 
     def overlay(self) -> dict:
+        """The case's configuration overlay: every key but ``label``."""
         return {k: v for k, v in (self.model_extra or {}).items()}
 
 
@@ -197,6 +198,7 @@ class TuneSpec:
 
 
 def shipped_specs() -> list[str]:
+    """Names of the shipped tuning specs (``sim/specs/tune/<name>.toml``)."""
     return sorted(p.stem for p in SPECS_DIR.glob("*.toml"))
 
 
@@ -291,6 +293,7 @@ def check_space(spec: TuneSpec, config: Config) -> None:
 
 
 def names(dims: Sequence[Dimension]) -> list[str]:
+    """The dimensions' names, in order."""
     return [d.name for d in dims]
 
 

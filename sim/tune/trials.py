@@ -154,6 +154,7 @@ class TrialOutcome:
 
     @property
     def failed(self) -> bool:
+        """Whether the trial failed (no objective value)."""
         return self.value_mm is None
 
 
