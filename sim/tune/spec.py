@@ -126,6 +126,7 @@ class Case(_Table):
     label: str
 
     def overlay(self) -> dict:
+        """The case's configuration overlay: every key but ``label``."""
         return {k: v for k, v in (self.model_extra or {}).items()}
 
 
