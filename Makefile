@@ -7,12 +7,12 @@ PY := $(VENV)/bin/python
 # ospnn run by hand: $OSPNN_CACHE_DIR, else $XDG_CACHE_HOME/ospnn, else ~/.cache/ospnn
 # (`ospnn cache` prints it). The report goes to out/report/ospnn-report.pdf here.
 
-.PHONY: setup report test bench cache clean-cache
+.PHONY: setup report test bench docs cache clean-cache
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet -e '.[test,docs]'
 	touch $@
 
 setup: $(VENV)/.installed
@@ -26,6 +26,12 @@ test: setup
 
 bench: setup
 	$(VENV)/bin/ospnn bench
+
+# The documentation site, into docs/_build/html/ (ignored): the user guide, the API reference from
+# the docstrings and the gallery, whose examples run now. Warnings are errors. See docs/README.md.
+docs: setup
+	$(VENV)/bin/sphinx-build -b html -W --keep-going -q docs docs/_build/html
+	@echo "docs: open docs/_build/html/index.html"
 
 cache: $(VENV)/.installed
 	$(VENV)/bin/ospnn cache
