@@ -32,8 +32,8 @@ summary, runs = run_tracking(config)
 # The figures are :class:`~ospnn.sim.metrics.RunMetrics` (mm); ``summary.to_dict()`` is what
 # ``ospnn simulate`` writes as ``summary.json``.
 print(table1_text(summary.controllers))
-nn = summary.controllers["nn"]
-print("NN, last period's maximum |error| (mm):", nn.steady_max_abs_error_mm)
+nn = summary.controllers["nn"].steady_max_abs_error_mm  # an AxisErrors: x, y, z (mm)
+print(f"NN, the last period's maximum absolute error: x {nn.x:.3f}, y {nn.y:.3f}, z {nn.z:.3f} mm")
 
 # %%
 # Fig. 1

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from ospnn.sim.sweep import plan_sweep, read_sweep, run_sweep, spec_from_dict
+from ospnn.sim.sweep import load_spec, plan_sweep, read_sweep, run_sweep, spec_from_dict
 
 TINY = os.environ.get("OSPNN_EXAMPLE_SIZE") == "tiny"
 masses = [0.0, 2.0] if TINY else [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
@@ -34,6 +34,11 @@ spec = spec_from_dict({
 }, "plot_3_payload_sweep.py")
 plan = plan_sweep(spec)
 print(plan.describe())
+
+# %%
+# A spec is a TOML file as often: the shipped ones load by name (``sim/specs/kappa.toml``, the NN's
+# κ against an unknown payload), and planning one runs nothing.
+print(plan_sweep(load_spec("kappa")).describe())
 
 # %%
 # Run it
@@ -53,6 +58,7 @@ if __name__ == "__main__":
     runs = read_sweep(db)
     print(runs[["controller", "plant.payload.mass", "status", "steady_max_abs_error_mm_x",
                 "steady_max_abs_error_mm_z"]].to_string(index=False))
+    print(runs.groupby(["controller", "plant.payload.mass"])["rms_error_mm_x"].mean())
     worst = runs.assign(worst_mm=runs[["steady_max_abs_error_mm_x", "steady_max_abs_error_mm_y",
                                        "steady_max_abs_error_mm_z"]].max(axis=1))
     table = worst.pivot(index="plant.payload.mass", columns="controller", values="worst_mm")
