@@ -112,7 +112,8 @@ html_theme_options = {
     "show_toc_level": 2,
     "navigation_with_keys": False,
     # the gallery's pages without the right-hand column: their code needs the width
-    "secondary_sidebar_items": {"**": ["page-toc"], "gallery/**": []},
+    "secondary_sidebar_items": {"index": ["page-toc"], "guide/**": ["page-toc"], "api/**": ["page-toc"],
+                                "gallery/**": []},
     "footer_start": ["copyright"],
     "footer_end": ["sphinx-version"],
     "use_edit_page_button": False,
