@@ -32,9 +32,6 @@ NOT_RUN = re.compile(r"^% not run by the tests: (?P<reason>.+)$")
 """The comment a guide page puts right before a Python block too long for the suite: it names
 the gallery example that runs the same calls at a tiny size."""
 
-sphinx = pytest.importorskip("sphinx", reason="the docs extra: pip install -e '.[docs]'")
-
-
 def _env(**extra) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env.update(MPLBACKEND="Agg", OSPNN_QUIET="1", **extra)
@@ -47,6 +44,7 @@ def _env(**extra) -> dict[str, str]:
 @pytest.fixture(scope="session")
 def built_site(tmp_path_factory):
     """The site built once, as ``make docs`` builds it but without running the examples."""
+    pytest.importorskip("sphinx", reason="the docs extra (make test installs it: pip install -e '.[test,docs]')")
     out = tmp_path_factory.mktemp("docs")
     cmd = [sys.executable, "-m", "sphinx", "-b", "html", "-W", "--keep-going", "-q", "-j", "2",
            "-d", str(out / "doctrees"), str(DOCS), str(out / "html")]
@@ -212,8 +210,7 @@ ALL_BLOCKS = [(page, *block) for page in PAGES for block in _blocks(page)]
 
 
 def _skip_reason(page, line_before):
-    """The reason a Python block is not run, when the line before it says one (see NOT_RUN)."""
-    # the line before the fence, or the comment line just above a blank line
+    """The reason a Python block is not run, when the line before its fence says one (NOT_RUN)."""
     match = NOT_RUN.match(line_before)
     return match["reason"] if match else None
 
@@ -224,8 +221,8 @@ def _preceding_comment(page: Path, lineno: int) -> str:
 
 
 def test_the_pages_have_code_blocks():
-    languages = {lang for *_, lang, _, _, _ in [(p, *b) for p, *b in ALL_BLOCKS]}
-    assert {"python", "toml", "bash"} <= {b[1] for b in ALL_BLOCKS}, languages
+    languages = {block[1] for block in ALL_BLOCKS}
+    assert {"python", "toml", "bash", "indented"} <= languages, languages
 
 
 def test_the_python_blocks_run(tmp_path):
