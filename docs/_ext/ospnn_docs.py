@@ -322,13 +322,13 @@ class ConfigReference(SphinxDirective):
 
 
 def cli_help() -> list[tuple[str, str]]:
-    """``(command, help text)`` for ``ospnn`` and each of its commands, 100 columns wide."""
+    """``(command, help text)`` for ``ospnn`` and each of its commands, 80 columns wide."""
     import argparse
 
     from ospnn.cli import build_parser
 
     old = os.environ.get("COLUMNS")
-    os.environ["COLUMNS"] = "100"
+    os.environ["COLUMNS"] = "80"  # fits the page beside its table of contents
     try:
         parser = build_parser()
         out = [("ospnn", parser.format_help())]
