@@ -27,8 +27,18 @@ for n > m the joint velocity also has a null-space part, which (3') does not see
 on a redundant arm therefore uses μ = J̄ᵀ C q̇ − Mx J̇ q̇ of the whole q̇). Ṁx − 2Bx stays
 skew-symmetric: Mx = J̄ᵀ M J̄, Ṁ = C + Cᵀ, J̄ᵀ M = Mx J and J J̄ = I give J̄ᵀ M (d/dt J̄) = −Mx J̇ J̄,
 so Ṁx = Bx + Bxᵀ (measured in tests/test_redundant.py). For the 3-D position task J and J̇ are
-the first three (linear) rows, m = 3. J̄ᵀ is formed as one solve (J M⁻¹ Jᵀ) J̄ᵀ = J M⁻¹, so
-that J M⁻¹ Nᵀ = 0 holds to that solve's rounding (not to that of Mx's inverse times J M⁻¹).
+the first three (linear) rows, m = 3.
+
+The redundant terms never form J M⁻¹ Jᵀ, whose condition number is cond(J)² cond(M) (about 8e6
+on the Panda at cond(J) = 4.6e3; solving with it lost six digits of J̄). With the Cholesky factor
+M = L Lᵀ and the Householder QR L⁻¹ Jᵀ = Q R (Q n x m orthonormal columns, R m x m upper
+triangular) of the scaled Jacobian, whose condition number is only the square root of that:
+
+    J M⁻¹ Jᵀ = Rᵀ R,   Mx = R⁻¹ R⁻ᵀ,   J̄ᵀ = R⁻¹ Qᵀ L⁻¹,   gx = R⁻¹ Qᵀ (L⁻¹ g),   fx = R⁻¹ Qᵀ (L⁻¹ τf)
+
+(:func:`cholesky_qr_factors`), every step backward stable; J̄ and gx then agree with 50-digit
+arithmetic to 1e-13 relative where the normal-equation solve was off by 1e-6
+(tests/test_redundant.py). The square robots (n = m) keep their J⁻¹ expressions.
 
 Orientation error for a desired orientation R_d: e_o = log(R_d Rᵀ)^∨, the rotation vector
 taking the current orientation to the desired one, in base axes. For constant R_d its rate is
@@ -46,15 +56,94 @@ def jacobian_inverse(J: ca.SX) -> ca.SX:
     return ca.solve(J, ca.SX.eye(J.shape[0]))
 
 
+def cholesky_lower(M: ca.SX) -> ca.SX:
+    """The Cholesky factor L (lower triangular, positive diagonal) of a symmetric positive
+    definite n x n M = L Lᵀ, as an expression (column by column, structurally lower triangular)."""
+    n = M.shape[0]
+    L = [[ca.SX(0) for _ in range(n)] for _ in range(n)]
+    for j in range(n):
+        diagonal = M[j, j] - sum((L[j][k] * L[j][k] for k in range(j)), ca.SX(0))
+        L[j][j] = ca.sqrt(diagonal)
+        for i in range(j + 1, n):
+            L[i][j] = (M[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) / L[j][j]
+    out = ca.SX(ca.Sparsity.lower(n))
+    for j in range(n):
+        for i in range(j, n):
+            out[i, j] = L[i][j]
+    return out
+
+
+def lower_solve(L: ca.SX, B: ca.SX) -> ca.SX:
+    """L⁻¹ B by forward substitution, L n x n lower triangular, B n x k."""
+    n = L.shape[0]
+    rows: list = []
+    for i in range(n):
+        acc = B[i, :]
+        for k in range(i):
+            acc = acc - L[i, k] * rows[k]
+        rows.append(acc / L[i, i])
+    return ca.vertcat(*rows)
+
+
+def upper_inverse(R: ca.SX) -> ca.SX:
+    """R⁻¹ of an m x m upper triangular R, by back substitution (upper triangular itself)."""
+    m = R.shape[0]
+    rows: list = [None] * m
+    eye = ca.SX.eye(m)
+    for i in reversed(range(m)):
+        acc = eye[i, :]
+        for k in range(i + 1, m):
+            acc = acc - R[i, k] * rows[k]
+        rows[i] = acc / R[i, i]
+    return ca.vertcat(*rows)
+
+
+def householder_qr(A: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """The thin QR A = Q R of an n x m A (n ≥ m, full column rank) by Householder reflections.
+
+    Q (n x m) has orthonormal columns, R (m x m) is upper triangular. Each reflection
+    I − 2 v vᵀ / (vᵀv) takes v = x + sign(x₀) ‖x‖ e₁ (the sign chosen at evaluation time, so
+    v never cancels), hence Q is orthonormal to rounding whatever A's condition number.
+    """
+    n, m = A.shape
+    R = ca.SX(A)
+    reflectors = []
+    for k in range(m):
+        x = R[k:, k]
+        sign = ca.if_else(x[0] >= 0, 1, -1)
+        head = x[0] + sign * ca.norm_2(x)
+        v = ca.vertcat(head, x[1:]) if k + 1 < n else head
+        beta = 2 / ca.dot(v, v)
+        R[k:, :] = R[k:, :] - (beta * v) @ (v.T @ R[k:, :])
+        reflectors.append((k, v, beta))
+    Q = ca.SX.eye(n)[:, :m]
+    for k, v, beta in reversed(reflectors):
+        Q[k:, :] = Q[k:, :] - (beta * v) @ (v.T @ Q[k:, :])
+    upper = ca.SX(ca.Sparsity.upper(m))
+    for j in range(m):
+        for i in range(j + 1):
+            upper[i, j] = R[i, j]
+    return Q, upper
+
+
+def cholesky_qr_factors(M: ca.SX, J: ca.SX) -> dict[str, ca.SX]:
+    """``L`` (M = L Lᵀ), ``Q``, ``R`` (L⁻¹ Jᵀ = Q R) and ``Linv`` = L⁻¹ for an m x n J, n ≥ m."""
+    L = cholesky_lower(M)
+    Linv = lower_solve(L, ca.SX.eye(M.shape[0]))
+    Q, R = householder_qr(Linv @ J.T)
+    return {"L": L, "Q": Q, "R": R, "Linv": Linv}
+
+
 def redundant_operational_terms(q, dq, M, C, g, J, Jdot, tau_f) -> dict[str, ca.SX]:
-    """Mx, Bx, gx, fx, Ṁx, J̄ and Nᵀ of Khatib (1987), eqs. (2')-(5'), for any J of m x n, n ≥ m."""
+    """Mx, Bx, gx, fx, Ṁx, J̄ and Nᵀ of Khatib (1987), eqs. (2')-(5'), for any J of m x n, n ≥ m,
+    through the Cholesky factor of M and the QR of L⁻¹ Jᵀ (:func:`cholesky_qr_factors`): J M⁻¹ Jᵀ
+    is never formed."""
     m, n = J.shape
-    Minv_JT = ca.solve(M, J.T)  # M⁻¹ Jᵀ, n x m
-    Lambda_inv = J @ Minv_JT  # J M⁻¹ Jᵀ, m x m
-    Mx = ca.solve(Lambda_inv, ca.SX.eye(m))
+    f = cholesky_qr_factors(M, J)
+    Rinv, QT_Linv = upper_inverse(f["R"]), f["Q"].T @ f["Linv"]
+    Mx = Rinv @ Rinv.T  # (J M⁻¹ Jᵀ)⁻¹ = (Rᵀ R)⁻¹
     Mx = (Mx + Mx.T) / 2  # symmetric by construction; remove rounding asymmetry
-    # J̄ᵀ = Mx J M⁻¹ as one solve, so that J M⁻¹ Nᵀ = 0 holds to the solve's rounding
-    JbarT = ca.solve(Lambda_inv, Minv_JT.T)
+    JbarT = Rinv @ QT_Linv  # J̄ᵀ = Mx J M⁻¹ = R⁻¹ Qᵀ L⁻¹
     Jbar = JbarT.T
     Bx = (JbarT @ C - Mx @ Jdot) @ Jbar
     gx = JbarT @ g

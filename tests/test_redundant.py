@@ -4,7 +4,8 @@ Panda (7 joints, fingers locked): Mx = (J M⁻¹ Jᵀ)⁻¹, J̄ = M⁻¹ Jᵀ M
 the null-space projector Nᵀ = I − Jᵀ J̄ᵀ, each recomputed with numpy from Pinocchio's numeric
 M, C, g, J, J̇; Nᵀ τ₀ gives no task acceleration; P1, P2 (skew-symmetry, measured), P4 run on
 it. PUMA 560 and UR5: the redundant formulas evaluated on their square J equal the square ones
-(eqs. 2-5). A 5-joint arm: the pose task is refused, the 3-D position task is redundant.
+(eqs. 2-5). A 5-joint arm: the pose task is refused, the 3-D position task is redundant. Near a
+singular pose (cond(J) from 1e3 to 1e4) the terms against 50-digit arithmetic (mpmath).
 """
 
 from __future__ import annotations
@@ -13,9 +14,13 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import casadi as ca
+import mpmath
 import numpy as np
 import pinocchio as pin
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.optimize import brentq, minimize_scalar
 
 from conftest import pin_frame_jacobians
 import ospnn.symbolic.model
@@ -130,9 +135,10 @@ def _both_forms(model):
             ca.Function("redundant", [q, dq], [redundant[n] for n in names]), names)
 
 
-# Relative agreement of the two forms on a square J. Mx, gx, Ṁx agree to 1e-12; J̄ (J⁻¹ by one
-# solve against (J M⁻¹ Jᵀ)⁻¹ J M⁻¹) and what is built on it (Bx, fx, Nᵀ = 0) only to the
-# rounding floor eps · cond(J) · cond(M) (cond(J) <= 50, cond(M) ~ 1e3-1e4 on the PUMA, UR5): 1e-10.
+# Relative agreement of the two forms on a square J. Mx, gx, Ṁx agree to 1e-12; J̄ (R⁻¹ Qᵀ L⁻¹
+# through the Cholesky factor of M and the QR of L⁻¹ Jᵀ) and what is built on it (Bx, fx, Nᵀ = 0)
+# only to the rounding floor eps · cond(J) · cond(M)^½ (cond(J) <= 50, cond(M) ~ 1e3-1e4 on the
+# PUMA, UR5): 1e-10.
 # The models' own Functions for nv = 6 are the square forms, bit for bit.
 SQUARE_VS_REDUNDANT = {"Mx": 1e-12, "gx": 1e-12, "Mx_dot": 1e-12, "Bx": 1e-10, "fx": 1e-10,
                        "Jbar": 1e-10, "N_T": 1e-10}
@@ -299,3 +305,86 @@ def test_position_task_ik_ignores_the_orientation():
     q = inverse_kinematics(model, target, np.eye(3), q_c)
     assert np.linalg.norm(model.fk(q)[:3, 3] - target) < 1e-10
     assert np.linalg.norm(model.pose_error(q, target, np.eye(3))[3:]) > 0.1  # orientation left free
+
+
+# ----------------------------------------------------------------------------- near a singular pose
+
+PANDA_NOMINAL = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
+"""The Panda scenario's centre configuration; its elbow (joint 4) becomes singular near q4 = -0.467."""
+BAND_TOLERANCE = 1e-10
+"""Relative error of J̄, gx (and Mx, Bx, fx, Nᵀ) against 50-digit arithmetic for cond(J) up to 1e4
+(the J M⁻¹ Jᵀ solve the terms used before was off by 1.6e-6 for J̄ and 3.6e-6 for gx at 4.6e3)."""
+
+
+def _elbow_pose_at_condition(panda, offsets, log10_condition):
+    """A Panda pose with cond(J) = 10**log10_condition: the nominal pose moved by ``offsets`` on
+    joints 1, 2, 3, 6 and 7 (q5 = 0 keeps the elbow's singularity: the arm stretched), and joint 4
+    put beside its singular value (the smallest singular value of J minimised over q4), at the
+    distance where the condition number is the one asked."""
+    q = PANDA_NOMINAL.copy()
+    q[[0, 1, 2, 5, 6]] += offsets
+
+    def with_q4(v):
+        p = q.copy()
+        p[3] = v
+        return p
+
+    def condition(v):
+        return np.linalg.cond(panda.functions["J"](with_q4(v)).full())
+
+    singular = minimize_scalar(lambda v: np.linalg.svd(panda.functions["J"](with_q4(v)).full(), compute_uv=False)[-1],
+                               bounds=(-0.9, -0.1), method="bounded", options={"xatol": 1e-12}).x
+    assert condition(singular) > 1e5  # a genuine singularity, so the band lies beside it
+    d = brentq(lambda d: np.log10(condition(singular + d)) - log10_condition, 1e-7, 0.3, xtol=1e-14)
+    return with_q4(singular + d)
+
+
+def _mp(a):
+    return mpmath.matrix(np.atleast_2d(a).tolist()) if np.ndim(a) == 2 else mpmath.matrix(np.asarray(a).tolist())
+
+
+def _khatib_50_digits(M, C, g, tau_f, J, dJ):
+    """Mx, J̄, Bx, gx, fx, Nᵀ of Khatib (1987) from Pinocchio's numeric inputs, at 50 digits."""
+    with mpmath.workdps(50):
+        Mm, Jm = _mp(M), _mp(J)
+        Minv = mpmath.inverse(Mm)
+        Mx = mpmath.inverse(Jm * Minv * Jm.T)
+        Jbar = Minv * Jm.T * Mx
+        out = {"Mx": Mx, "Jbar": Jbar, "Bx": (Jbar.T * _mp(C) - Mx * _mp(dJ)) * Jbar, "gx": Jbar.T * _mp(g),
+               "fx": Jbar.T * _mp(tau_f), "N_T": mpmath.eye(M.shape[0]) - Jm.T * Jbar.T}
+        return {k: np.array(v.tolist(), dtype=float).squeeze() for k, v in out.items()}
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(offsets=st.lists(st.floats(-0.25, 0.25), min_size=5, max_size=5),
+       log10_condition=st.floats(3.0, 4.0), seed=st.integers(0, 1000))
+def test_redundant_terms_near_a_singular_pose_match_50_digit_arithmetic(panda, offsets, log10_condition, seed):
+    q = _elbow_pose_at_condition(panda, np.array(offsets), log10_condition)
+    assert np.log10(np.linalg.cond(panda.functions["J"](q).full())) == pytest.approx(log10_condition, abs=1e-6)
+    dq = np.random.default_rng(seed).uniform(-1.0, 1.0, 7)
+    exact = _khatib_50_digits(*_pinocchio_terms(panda, q, dq))
+    f = panda.functions  # the Functions themselves: the numpy accessors refuse cond(J) >= 1e4
+    ours = {"Mx": f["Mx"](q), "Jbar": f["Jbar"](q), "Bx": f["Bx"](q, dq), "gx": f["gx"](q), "fx": f["fx"](q, dq),
+            "N_T": f["N_T"](q)}
+    ours = {k: np.array(v).squeeze() for k, v in ours.items()}
+    for name, value in ours.items():
+        error = np.max(np.abs(value - exact[name])) / np.max(np.abs(exact[name]))
+        assert error <= BAND_TOLERANCE, f"{name}: relative error {error:.3g} at cond(J) = 10^{log10_condition:.3f}"
+
+
+def test_the_normal_equation_form_loses_the_digits_the_factored_form_keeps(panda):
+    """The check above can fail: J̄ solved from J M⁻¹ Jᵀ (the form the terms used before) on the same
+    inputs is off by far more than the tolerance at cond(J) = 4.6e3, while the model's J̄ is not."""
+    q = _elbow_pose_at_condition(panda, np.zeros(5), np.log10(4.6e3))
+    f = panda.functions
+    qs = ca.SX.sym("q", 7)
+    M, J = f["M"](qs), f["J"](qs)
+    Minv_JT = ca.solve(M, J.T)
+    naive = ca.Function("Jbar_normal_equations", [qs], [ca.solve(J @ Minv_JT, Minv_JT.T).T])
+    exact = _khatib_50_digits(*_pinocchio_terms(panda, q, np.zeros(7)))["Jbar"]
+
+    def error(value):
+        return np.max(np.abs(value - exact)) / np.max(np.abs(exact))
+
+    assert error(np.array(naive(q))) > 1e3 * BAND_TOLERANCE
+    assert error(panda.Jbar(q)) <= BAND_TOLERANCE
