@@ -62,6 +62,7 @@ from ospnn.analysis.evaluate import batch
 from ospnn.core.config import NNConfig
 from ospnn.core.results import Result, json_field
 from ospnn.sim.compiled import dynamic_parameters
+from ospnn.sim.learning import transient_time
 from ospnn.symbolic.problem import NETWORKS, network_inputs, nn_initial_state, nn_layout
 from ospnn.symbolic.trajectory import circle
 
@@ -709,7 +710,8 @@ def _fraction(mask: np.ndarray) -> float | None:
 
 
 def default_transient(config) -> float:
-    return float(config.trajectory.ramp_time + config.trajectory.period)
+    """The transient left out of the run's fractions: the ramp and one period (s)."""
+    return transient_time(config)
 
 
 def check_bounds(config, signals: LyapunovSignals, ZM: float, transient: float | None = None) -> RunBounds:

@@ -7,7 +7,8 @@ Every controller has the same signature, so one compiled loop drives any of them
 q, dq are the joint state the controller sees (rad, rad/s), t the time (s), s the controller's
 own state (integral of the error, NN weights) and s_next its value one control period later
 (explicit Euler at the control rate). diag = (‖Ŵ‖ of the M, B, g, f networks, ‖V̂‖ of the
-same, ‖r‖), zeros for the model-based controllers. p is the controller's parameter vector:
+same, ‖r‖), zeros for the model-based controllers; the NN's goes on with the hidden layers σ̂ of
+its four networks (:func:`ospnn.symbolic.problem.hidden_layer_columns`). p is the controller's parameter vector:
 its gains, the trajectory and, for the model-based controllers, the model's dynamic
 parameters π_model (:func:`controller_layout`; :mod:`ospnn.codegen.layout` says which
 values are parameters and which are structure).
@@ -272,7 +273,7 @@ def _nn_adaptive(model: SymbolicModel, structure: LoopStructure, layout: Paramet
 
     F = kv * r
     ds_parts = [e]
-    diag_w, diag_v = [], []
+    diag_w, diag_v, hidden_layers = [], [], []
     for idx, net in enumerate(NETWORKS):
         kh, l, m = nl.hidden[idx], nl.inputs[idx], nl.outputs[idx]
         W = ca.reshape(s[sl[f"W_{net}"]], kh, m)
@@ -292,11 +293,12 @@ def _nn_adaptive(model: SymbolicModel, structure: LoopStructure, layout: Paramet
         ds_parts += [ca.vec(dW), ca.vec(dV)]
         diag_w.append(ca.norm_fro(W))
         diag_v.append(ca.norm_fro(V))
+        hidden_layers.append(sigma)
     tau = k["J"].T @ F
     if redundant(model):  # + (I − J⁺ J) τ₀: the kinematic projector, since the NN knows no model
         tau += kinematic_null_space_projector(k["J"]) @ _posture_torque(q, dq, v)
     s_next = s + v["dt"] * ca.vertcat(*ds_parts)
-    diag = ca.vertcat(*diag_w, *diag_v, ca.norm_2(r))
+    diag = ca.vertcat(*diag_w, *diag_v, ca.norm_2(r), *hidden_layers)
     return _function(q, dq, t, s, p, tau, s_next, diag)
 
 

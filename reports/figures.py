@@ -36,9 +36,10 @@ def error_figure(runs: Mapping) -> Figure:
     return sim_figures.error_figure(runs, stacked=True, width_in=FIGURE_WIDTH_IN)
 
 
-def weights_figure(run) -> Figure:
-    """Fig. 2: Frobenius norms of the NN weights (dimensionless) vs time (s)."""
-    return sim_figures.weights_figure(run, width_in=FIGURE_WIDTH_IN, height_in=2.6)
+def weights_figure(run, ZM: float | None = None) -> Figure:
+    """Fig. 2: Frobenius norms of the NN weights (dimensionless) vs time (s), the whole ‖Ẑ‖ against
+    ``ZM`` and the excitation of each network's hidden layer (:func:`ospnn.sim.figures.weights_figure`)."""
+    return sim_figures.weights_figure(run, ZM=ZM, width_in=FIGURE_WIDTH_IN, height_in=2.6)
 
 
 def bounds_figure(run, figures: LyapunovFigures, signals: LyapunovSignals | None) -> Figure:

@@ -634,6 +634,16 @@ def linear_section(inp, store: FigureStore) -> list:
 # ----------------------------------------------------------------------------- 5. simulation
 
 
+def learning_note(nn) -> str:
+    """One sentence of the NN run's learning figures (:class:`~ospnn.sim.learning.LearningDiagnostics`)."""
+    ld = nn.learning
+    if ld is None:
+        return ""
+    pe = ", ".join(f"{net} {num(n.pe_min)}" for net, n in ld.networks.items())
+    return (f" Largest ‖Ẑ‖ {num(ld.max_weight_norm)}, growth over the last 10 % of the run "
+            f"{pct(ld.weight_growth_last_tenth)}; smallest PE level after {ld.transient_s:g} s: {pe}.")
+
+
 def simulation_section(inp, store: FigureStore) -> list:
     st = inp.findings.tracking
     sc = st.scenario
@@ -667,10 +677,16 @@ def simulation_section(inp, store: FigureStore) -> list:
                             "(a) inverse dynamics, (b) PD + gravity, (c) the NN controller (the paper's axes "
                             "±0.02 m, widened when an error is larger)."))
     if "nn" in inp.findings.runs:
-        out.append(figure_block(store, "fig2", rfig.weights_figure(inp.findings.runs["nn"]),
+        analysis = _avail(inp.findings.analysis)
+        ZM = analysis.lyapunov.bounds.ZM if analysis is not None else None
+        out.append(figure_block(store, "fig2", rfig.weights_figure(inp.findings.runs["nn"], ZM),
                                 "<b>Figure 5.2 (the paper's Fig. 2).</b> Frobenius norms of the NN weight estimates "
-                                "(dimensionless) against time (s): second layer Ŵ (left), first layer V̂ (right), "
-                                "networks M, B, g, f."))
+                                "(dimensionless) against time (s): second layer Ŵ (top left), first layer V̂ (top "
+                                "right), networks M, B, g, f; the whole ‖Ẑ‖ against Z_M of the ideal weights of "
+                                "Section 3 (bottom left); the persistence of excitation of each network's hidden "
+                                "layer σ̂, the smallest eigenvalue of the mean of σ̂σ̂ᵀ over 1 s windows (bottom "
+                                "right, log scale; 0: a direction the weights cannot learn in that window)."
+                                + learning_note(inp.findings.tracking.controllers["nn"])))
     return out
 
 

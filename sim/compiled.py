@@ -33,7 +33,7 @@ from ospnn.sim.scenario import Scenario, plant_substeps
 from ospnn.symbolic.friction import friction_values
 from ospnn.symbolic.model import SymbolicModel
 from ospnn.symbolic.dynamic_parameters import model_dynamic_parameters, plant_dynamic_parameters
-from ospnn.symbolic.problem import N_DIAG
+from ospnn.symbolic.problem import N_DIAG, diag_width
 
 LOOP_SOURCE = Path(__file__).with_name("loop.c")
 STATUS = LOOP.status_text
@@ -128,7 +128,7 @@ def check_run(config: Config, controller: str, duration: float | None = None, *,
                             "need two (run longer or log more often)")
     if nv is not None:
         rows = steps // sim.log_decimation + 1
-        width = LOOP.log_width(nv, N_DIAG)
+        width = LOOP.log_width(nv, diag_width(LoopStructure.of(config, controller).hidden))
         if log_state:
             width += ctl.controller_initial_state(controller, nv, config).size
         need = rows * width * 8 * LOG_COPIES
@@ -154,7 +154,7 @@ class RunResult:
     xd: np.ndarray         # (N, 3) m, desired position
     e: np.ndarray          # (N, 6) m, rad: pose error xd - x
     tau: np.ndarray        # (N, n) N m
-    diag: np.ndarray       # (N, 9): ‖Ŵ‖ M, B, g, f; ‖V̂‖ M, B, g, f; ‖r‖
+    diag: np.ndarray       # (N, nd): ‖Ŵ‖ M, B, g, f; ‖V̂‖ M, B, g, f; ‖r‖; the NN's hidden layers σ̂ (nd = 9 + Σk)
     status: str
     t_stop: float
     detail: str
@@ -163,6 +163,9 @@ class RunResult:
     meta: dict = field(default_factory=dict)
     s_log: np.ndarray | None = None
     """(N, ns) controller state at the logged instants, when requested (``log_state=True``)."""
+    hidden_layers: tuple[int, ...] = ()
+    """The NN's hidden-layer sizes, whose σ̂ ``diag`` holds after its named columns
+    (:func:`~ospnn.symbolic.problem.hidden_layer_columns`); empty for the other controllers."""
 
     @property
     def diverged(self) -> bool:
@@ -172,9 +175,10 @@ class RunResult:
         return {k: getattr(self, k) for k in ("t", "q", "dq", "dq_hat", "x", "xd", "e", "tau", "diag", "s_final")}
 
 
-def split_log(rows: np.ndarray, n: int) -> dict[str, np.ndarray]:
-    """Columns of the C loop's log rows (N, width) by name, as :data:`ospnn.sim.interface.LOOP` lays them out."""
-    return LOOP.split(rows, n, N_DIAG)
+def split_log(rows: np.ndarray, n: int, nd: int = N_DIAG) -> dict[str, np.ndarray]:
+    """Columns of the C loop's log rows (N, width) by name, as :data:`ospnn.sim.interface.LOOP` lays them
+    out for ``n`` joints and a ``diag`` of ``nd`` numbers (:func:`~ospnn.symbolic.problem.diag_width`)."""
+    return LOOP.split(rows, n, nd)
 
 
 @dataclass(frozen=True)
@@ -246,6 +250,12 @@ class CompiledLoop:
     structure: LoopStructure | None = None
     baked: bool = False
     """True when the parameters are constants in the C (the parameter inputs are then unused)."""
+
+    @property
+    def diag_size(self) -> int:
+        """Numbers in the controller's ``diag`` (its log column): :func:`~ospnn.symbolic.problem.diag_width`
+        of the structure (:data:`~ospnn.symbolic.problem.N_DIAG` for a hand-built library)."""
+        return N_DIAG if self.structure is None else diag_width(self.structure.hidden)
 
 
 @dataclass(frozen=True)
@@ -346,11 +356,12 @@ def build_loop(model: SymbolicModel, scenario: Scenario, config: Config, control
         memo = _MEMO.get(key)
     if memo is None:
         generated = [f.baked(v) if baked else f.function for f, v in zip(functions.all(), params.vectors())]
+        nd = diag_width(structure.hidden)
         _check_log_widths(generated[FUNCTION_ORDER.index("observe")], generated[FUNCTION_ORDER.index("ctrl")],
-                          model.nv)
+                          model.nv, nd)
         name = f"loop-{controller}-{structure.estimator}" + ("-baked" if baked else "")
         built = build_library(name, generated, [LOOP_SOURCE, (HEADER_NAME, LOOP.header())])
-        lib = load_loop_library(built, model.nv)
+        lib = load_loop_library(built, model.nv, nd)
         _MEMO[key] = (built, lib, functions)
         _COUNTS["described"] += 1
         _COUNTS["compiled"] += int(built.compiled)
@@ -362,9 +373,9 @@ def build_loop(model: SymbolicModel, scenario: Scenario, config: Config, control
                         functions, structure, baked)
 
 
-def load_loop_library(built: BuiltLibrary, n: int) -> ctypes.CDLL:
-    """Open a built loop, refuse it unless its C interface is :data:`LOOP` (for ``n`` joints),
-    and declare ``ospnn_simulate``'s signature to ctypes.
+def load_loop_library(built: BuiltLibrary, n: int, nd: int = N_DIAG) -> ctypes.CDLL:
+    """Open a built loop, refuse it unless its C interface is :data:`LOOP` (for ``n`` joints and a
+    ``diag`` of ``nd`` numbers), and declare ``ospnn_simulate``'s signature to ctypes.
 
     Raises
     ------
@@ -372,7 +383,7 @@ def load_loop_library(built: BuiltLibrary, n: int) -> ctypes.CDLL:
         The library cannot be loaded or was compiled with another interface.
     """
     lib = load_library(built)
-    LOOP.check(lib, str(built.library), n, N_DIAG)
+    LOOP.check(lib, str(built.library), n, nd)
     dp = ctypes.POINTER(ctypes.c_double)
     lib.ospnn_simulate.argtypes = [ctypes.POINTER(LOOP.params_type), dp, dp, dp, dp, dp, ctypes.c_long, dp, dp,
                                    ctypes.POINTER(LOOP.result_type)]
@@ -380,10 +391,10 @@ def load_loop_library(built: BuiltLibrary, n: int) -> ctypes.CDLL:
     return lib
 
 
-def _check_log_widths(observe, ctrl, n: int) -> None:
+def _check_log_widths(observe, ctrl, n: int, nd: int) -> None:
     """The C loop writes observe's outputs and ctrl's ``diag`` straight into log columns of the
-    same names: their sizes must be the columns' widths."""
-    widths = {c.name: c.size(n, N_DIAG) for c in LOOP.log}
+    same names: their sizes must be the columns' widths (``nd``: the structure's ``diag``)."""
+    widths = {c.name: c.size(n, nd) for c in LOOP.log}
     outputs = [(observe, observe.name_out(i), observe.numel_out(i)) for i in range(observe.n_out())]
     outputs.append((ctrl, "diag", ctrl.numel_out(ctrl.index_out("diag"))))
     for f, name, size in outputs:
@@ -425,7 +436,8 @@ def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, 
                         "(ospnn.core.limits.MAX_STEPS)")
     n_steps = int(round(duration * sim.control_rate))
     max_rows = n_steps // sim.log_decimation + 1
-    log = np.zeros((max_rows, LOOP.log_width(n, N_DIAG)))
+    nd = loop.diag_size
+    log = np.zeros((max_rows, LOOP.log_width(n, nd)))
     s_final = np.zeros_like(s0)
     s_log = np.zeros((max_rows, s0.size)) if log_state else None
     lo, hi = np.ascontiguousarray(d.lower), np.ascontiguousarray(d.upper)
@@ -435,7 +447,7 @@ def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, 
     se0 = np.ascontiguousarray(loop.se0, dtype=float)
     params = LOOP.params_type(
         n_steps=n_steps, substeps=lp.substeps, decimation=sim.log_decimation, n=n, ns=s0.size, nse=se0.size,
-        nd=N_DIAG, dt=1.0 / sim.control_rate, q_lo=_ptr(lo), q_hi=_ptr(hi), limit_margin=sim.joint_limit_margin,
+        nd=nd, dt=1.0 / sim.control_rate, q_lo=_ptr(lo), q_hi=_ptr(hi), limit_margin=sim.joint_limit_margin,
         check_limits=int(sim.stop_at_joint_limits), tau_limit=_ptr(tau_limit) if tau_limit is not None else None,
         blowup_torque=sim.blowup_torque, resolution=_ptr(resolution) if np.any(resolution > 0) else None,
         noise_std=sensing.noise_std, noise_seed=sensing.noise_seed, delay=sensing.delay_samples,
@@ -455,12 +467,13 @@ def run_loop(loop: CompiledLoop, model: SymbolicModel, config: Config, q0, dq0, 
     if LOOP.statuses[result.status].names_joint:
         detail = (f"{status} at t = {result.t_stop:.4f} s: {d.joint_names[result.joint]} "
                   f"value {result.value:.6g}")
-    cols = split_log(log[: result.rows], n)
+    cols = split_log(log[: result.rows], n, nd)
     return RunResult(
         controller=loop.controller, status=status, t_stop=result.t_stop, detail=detail,
         s_final=s_final, wall_s=wall,
         meta={"library": str(loop.built.folder), "compiled": loop.built.compiled, "baked": loop.baked},
-        s_log=s_log[: result.rows] if log_state else None, **cols,
+        s_log=s_log[: result.rows] if log_state else None,
+        hidden_layers=tuple(loop.structure.hidden) if loop.structure is not None else (), **cols,
     )
 
 

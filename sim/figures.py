@@ -78,24 +78,47 @@ def error_figure(runs: Mapping, *, stacked: bool = False, width_in: float | None
     return fig
 
 
-def weights_figure(run, *, width_in: float = 8.0, height_in: float = 3.2) -> Figure:
+def weights_figure(run, *, ZM: float | None = None, width_in: float = 8.0, height_in: float = 3.2) -> Figure:
     """Fig. 2: Frobenius norms of the NN weights (dimensionless) vs time (s): second layer Ŵ
-    (left) and first layer V̂ (right) of networks M, B, g, f.
+    (left) and first layer V̂ (right) of networks M, B, g, f; for a run that logs its hidden
+    layers (``run.hidden_layers``), below them the whole ‖Ẑ‖ against ``ZM`` (the ideal weights'
+    norm, when given) and the persistence-of-excitation level of each network's hidden layer over
+    1 s windows (:mod:`ospnn.sim.learning`, log scale, at each window's end).
 
-    ``run`` has ``t`` (N,) s and ``diag`` (N, 9) laid out as
-    :data:`ospnn.symbolic.problem.DIAGNOSTICS`.
+    ``run`` has ``t`` (N,) s and ``diag`` (N, nd) laid out as :data:`ospnn.symbolic.problem.DIAGNOSTICS`
+    then the hidden layers (:func:`ospnn.symbolic.problem.hidden_layer_columns`).
     """
-    fig = Figure(figsize=(width_in, height_in))
-    aw, av = fig.subplots(1, 2, sharex=True)
+    from ospnn.sim.learning import PE_WINDOW_S, excitation_levels, weight_norm
+    from ospnn.symbolic.problem import hidden_layer_columns
+
+    learning = bool(getattr(run, "hidden_layers", ()))
+    fig = Figure(figsize=(width_in, height_in * (1.8 if learning else 1.0)))
+    axes = fig.subplots(2 if learning else 1, 2, sharex=True, squeeze=False)
+    aw, av = axes[0]
     for net in NETWORKS:
         aw.plot(run.t, run.diag[:, diag_index(f"W_{net}")], lw=0.8, label=rf"$\|\hat W_{net}\|$")
         av.plot(run.t, run.diag[:, diag_index(f"V_{net}")], lw=0.8, label=rf"$\|\hat V_{net}\|$")
-    for ax, title in ((aw, r"second layer $\hat W$"), (av, r"first layer $\hat V$")):
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel("weight norm (dimensionless)")
+    panels = [(aw, r"second layer $\hat W$", "weight norm (dimensionless)"),
+              (av, r"first layer $\hat V$", "weight norm (dimensionless)")]
+    if learning:
+        az, ap = axes[1]
+        az.plot(run.t, weight_norm(run.diag), lw=0.8, color="k", label=r"$\|\hat Z\|$ (all weights)")
+        if ZM is not None and np.isfinite(ZM):
+            az.axhline(ZM, color="C3", ls="--", lw=0.8, label=rf"$Z_M$ = {ZM:.3g}")
+        columns = hidden_layer_columns(run.hidden_layers)
+        for net in NETWORKS:
+            starts, level = excitation_levels(run.t, run.diag[:, columns[net]])
+            if len(level):
+                ap.semilogy(starts + PE_WINDOW_S, np.maximum(level, 1e-16), lw=0.8, label=net)
+        panels += [(az, r"all weights $\|\hat Z\|$ against $Z_M$", "weight norm (dimensionless)"),
+                   (ap, rf"excitation of $\hat\sigma$ ({PE_WINDOW_S:g} s windows)", "PE level (dimensionless)")]
+    for k, (ax, title, ylabel) in enumerate(panels):
+        if k >= len(panels) - 2:
+            ax.set_xlabel("time (s)")
+        ax.set_ylabel(ylabel)
         ax.set_title(title, loc="left")
         ax.grid(alpha=0.3)
-        ax.legend(ncol=2)
+        ax.legend(ncol=2, fontsize="small")
     fig.tight_layout()
     return fig
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from ospnn.core.results import Result, json_field
 from ospnn.sim.compiled import RunResult
+from ospnn.sim.learning import LearningDiagnostics, learning_diagnostics
 from ospnn.symbolic.problem import CONTROLLER_NAMES, CONTROLLERS, DIAGNOSTICS, diag_index
 
 AXES = ("x", "y", "z")
@@ -122,6 +123,9 @@ class RunMetrics(Result):
     final_weight_norms: Mapping[str, float] | None = json_field(default=None, omit_none=True)
     """NN controller only: Frobenius norms of the final weights by diagnostic name
     (``"W_M"``, ..., ``"V_f"``; dimensionless); ``None`` for the model-based controllers."""
+    learning: LearningDiagnostics | None = json_field(default=None, omit_none=True)
+    """NN controller only: the weights' norms and the excitation of the networks' hidden layers
+    (:mod:`ospnn.sim.learning`); ``None`` for the model-based controllers."""
     steady_is_whole_run: bool = json_field(skip=True, default=False)
     """The run ended before one full period: :attr:`steady_max_abs_error_mm` is over the whole
     run (said beside the table by :func:`table1_text`; not in the JSON, whose keys are fixed)."""
@@ -133,8 +137,10 @@ class RunMetrics(Result):
         return f"diverged: {self.detail}" if self.detail else f"diverged at t = {self.t_end_s:.3f} s ({self.status})"
 
 
-def run_metrics(run: RunResult, period: float) -> RunMetrics:
-    """Error figures of one run (mm, deg), the steady state being the last full period (``period``, s).
+def run_metrics(run: RunResult, period: float, transient: float | None = None) -> RunMetrics:
+    """Error figures of one run (mm, deg), the steady state being the last full period (``period``, s),
+    and for an NN run its learning diagnostics, excitation measured after ``transient`` (s;
+    default one period).
 
     A run that ends before one full period (a short run, or one that diverged early) has no
     last period: its steady-state figure is then the whole run's maximum, which includes the
@@ -146,9 +152,11 @@ def run_metrics(run: RunResult, period: float) -> RunMetrics:
     whole = bool(run.t[-1] < period)
     if whole:  # no full period: the whole run (an upper bound of any last-period figure)
         steady = np.ones_like(run.t, dtype=bool)
-    weights = None
+    weights = learning = None
     if run.controller == "nn":
         weights = {name: float(run.diag[-1, diag_index(name)]) for name in DIAGNOSTICS if name != "r"}
+        if run.hidden_layers:
+            learning = learning_diagnostics(run, period if transient is None else transient)
     return RunMetrics(
         max_abs_error_mm=AxisErrors.of(np.max(np.abs(e_mm), axis=0)),
         steady_max_abs_error_mm=AxisErrors.of(np.max(np.abs(e_mm[steady]), axis=0)),
@@ -162,6 +170,7 @@ def run_metrics(run: RunResult, period: float) -> RunMetrics:
         t_end_s=float(run.t_stop),
         wall_s=run.wall_s,
         final_weight_norms=weights,
+        learning=learning,
         steady_is_whole_run=whole,
     )
 

@@ -59,7 +59,7 @@ class ReferenceRun:
     xd: np.ndarray       # (N, 3) m
     e: np.ndarray        # (N, 6) m, rad
     tau: np.ndarray      # (N, n) N m, applied
-    diag: np.ndarray     # (N, 9): ‖Ŵ‖, ‖V̂‖ of M, B, g, f; ‖r‖
+    diag: np.ndarray     # (N, 9 (+ the NN's hidden nodes)): ‖Ŵ‖, ‖V̂‖ of M, B, g, f; ‖r‖; the NN's σ̂
     status: str
     t_stop: float
     s_final: np.ndarray
@@ -434,7 +434,7 @@ def controller(name: str, robot: Robot, circle: Circle, config: Config):
         regressor = {"M": np.outer(r, xddot_r).ravel(order="F"), "B": np.outer(r, xdot_r).ravel(order="F"),
                      "g": r, "f": r}
         F = kv * r                                                                   # (14)
-        rates, w_norms, v_norms = [e], [], []
+        rates, w_norms, v_norms, hidden_layers = [e], [], [], []
         for i, net in enumerate(NETWORKS):
             (ws, wshape), (vs, vshape) = parts[f"W_{net}"], parts[f"V_{net}"]
             W, V = s[ws].reshape(wshape, order="F"), s[vs].reshape(vshape, order="F")
@@ -446,10 +446,11 @@ def controller(name: str, robot: Robot, circle: Circle, config: Config):
             rates += [dW.ravel(order="F"), dV.ravel(order="F")]
             w_norms.append(np.linalg.norm(W))
             v_norms.append(np.linalg.norm(V))
+            hidden_layers.append(sigma)
         tau = J.T @ F
         if redundant:  # the kinematic projector: the NN knows no model
             tau = tau + (np.eye(n) - np.linalg.pinv(J) @ J) @ posture(q, dq)
-        return tau, s + dt * np.concatenate(rates), np.array(w_norms + v_norms + [np.linalg.norm(r)])
+        return tau, s + dt * np.concatenate(rates), np.concatenate([w_norms, v_norms, [np.linalg.norm(r)], *hidden_layers])
 
     return ctrl, s0
 

@@ -21,6 +21,7 @@ from ospnn.core.config import Config
 from ospnn.core.results import Result, json_field
 from ospnn.sim import figures
 from ospnn.sim.compiled import RunResult, simulate
+from ospnn.sim.learning import transient_time
 from ospnn.sim.metrics import PAPER_TABLE1, PAPER_TABLE2, AxisErrors, RunMetrics, run_metrics
 from ospnn.sim.gains import GainDesign, apply_design, gain_design
 from ospnn.sim.scenario import make_scenario, plant_substeps
@@ -116,7 +117,7 @@ def run_tracking(config: Config, controllers=CONTROLLERS,
     runs = {c: simulate(model, scenario, config, c) for c in controllers}
     summary = TrackingSummary(
         estimator=config.sensing.estimator,
-        controllers={c: run_metrics(r, config.trajectory.period) for c, r in runs.items()},
+        controllers={c: run_metrics(r, config.trajectory.period, transient_time(config)) for c, r in runs.items()},
         scenario=TrackingScenario(
             centre_m=tuple(float(v) for v in scenario.circle.centre),
             radius_m=scenario.circle.radius,

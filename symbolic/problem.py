@@ -23,15 +23,34 @@ NETWORKS = ("M", "B", "g", "f")
 """The NN controller's four networks: estimates of Mx, Bx, gx and fx."""
 
 DIAGNOSTICS = (*(f"W_{net}" for net in NETWORKS), *(f"V_{net}" for net in NETWORKS), "r")
-"""Each controller's ``diag`` output, in order: the Frobenius norms ‖Ŵ‖ and ‖V̂‖ of every
-network (dimensionless), then ‖r‖ (mixed units: m/s and rad/s). Zeros for the model-based
-controllers."""
+"""The named columns of every controller's ``diag`` output, in order: the Frobenius norms ‖Ŵ‖ and
+‖V̂‖ of every network (dimensionless), then ‖r‖ (mixed units: m/s and rad/s). Zeros for the
+model-based controllers. The NN controller's ``diag`` goes on with its hidden layers
+(:func:`hidden_layer_columns`)."""
 N_DIAG = len(DIAGNOSTICS)
 
 
 def diag_index(name: str) -> int:
     """Column of a diagnostic (``"W_M"``, ``"V_f"``, ``"r"``, ...) in ``diag``."""
     return DIAGNOSTICS.index(name)
+
+
+def diag_width(hidden: tuple[int, ...] = ()) -> int:
+    """Numbers in a controller's ``diag``: :data:`N_DIAG`, plus the hidden nodes of the four networks
+    for the NN controller (``hidden``: its sizes; empty for the model-based controllers)."""
+    return N_DIAG + int(sum(hidden))
+
+
+def hidden_layer_columns(hidden: tuple[int, ...]) -> dict[str, slice]:
+    """``{net: slice}``: where the NN controller's ``diag`` holds each network's hidden layer
+    σ̂ = σ(V̂ᵀz) (dimensionless, k values each, in :data:`NETWORKS` order after the named
+    diagnostics), the regressor of its weight law that the persistence of excitation is measured
+    on (:mod:`ospnn.sim.learning`)."""
+    out, start = {}, N_DIAG
+    for net, k in zip(NETWORKS, hidden):
+        out[net] = slice(start, start + int(k))
+        start += int(k)
+    return out
 
 
 @dataclass(frozen=True)

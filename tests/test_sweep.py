@@ -28,6 +28,7 @@ from ospnn.cli import main
 from ospnn.codegen.layout import LoopStructure
 from ospnn.core.config import Config, load_config
 from ospnn.sim.compiled import simulate
+from ospnn.sim.learning import LEARNING_COLUMNS
 from ospnn.sim.metrics import METRIC_COLUMNS, run_metrics
 from ospnn.sim.scenario import make_scenario
 from ospnn.sim.sweep import (
@@ -47,7 +48,7 @@ from ospnn.symbolic.problem import CONTROLLERS
 
 SHORT = {"trajectory": {"duration": 0.2, "nn_duration": 0.2}}
 FIXED = ["run_key", "controller"]
-AFTER = ["status", "diverged", "detail", *METRIC_COLUMNS, "wall_s", "config_digest"]
+AFTER = ["status", "diverged", "detail", *METRIC_COLUMNS, "wall_s", "config_digest", *LEARNING_COLUMNS]
 SHORT_TOML = "[base.trajectory]\nduration = 0.2\nnn_duration = 0.2\n"
 """The short durations as the spec's last table (a TOML table header claims the keys below it)."""
 
@@ -548,3 +549,32 @@ def test_a_diverged_run_is_said_in_the_sweep_figures_never_drawn_as_a_figure(cli
         assert len(marks) == 1 and list(marks[0].get_xdata()) == [1e-3]
         points = [line for line in ax.get_lines() if line.get_label() != "diverged"]
         assert all(list(line.get_xdata()) == [1e4] for line in points)  # the completed run only
+
+
+def test_a_database_from_before_the_learning_columns_gets_them_when_resumed(tmp_path):
+    """A database made before the learning columns existed (simulated by dropping them) is
+    completed when opened to record more: its old rows read None there, new rows fill them."""
+    import sqlite3
+
+    from ospnn.sim.learning import LearningDiagnostics, NetworkLearning
+    from ospnn.sim.sweep.database import SweepDatabase
+    from ospnn.sim.sweep.worker import RunOutcome
+
+    s = spec(["nn"], {"key": "controllers.nn.kappa", "values": [0.01, 0.02]})
+    db = tmp_path / "old.db"
+    first = SweepDatabase(db, s, resume=False)
+    first.write(RunOutcome("a", "nn", "completed", False, ""), {"controllers.nn.kappa": 0.01})
+    first.close()
+    with sqlite3.connect(db) as conn:
+        for c in LEARNING_COLUMNS:
+            conn.execute(f'ALTER TABLE runs DROP COLUMN "{c}"')
+    net = NetworkLearning(1.0, 2.0, 1.0, 2.0, 0.25, 0.3, 0.35)
+    learning = LearningDiagnostics({n: net for n in ("M", "B", "g", "f")}, 5.0, 4.0, 0.01, 1.0, 5.0, 3)
+    again = SweepDatabase(db, s, resume=True)
+    assert again.write(RunOutcome("b", "nn", "completed", False, "", learning=learning), {"controllers.nn.kappa": 0.02})
+    again.close()
+    with sqlite3.connect(db) as conn:
+        rows = dict(conn.execute('SELECT run_key, "pe_min_M" FROM runs').fetchall())
+        names = [r[1] for r in conn.execute("PRAGMA table_info(runs)")]
+    assert rows == {"a": None, "b": 0.25}
+    assert names[-len(LEARNING_COLUMNS):] == list(LEARNING_COLUMNS)

@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from ospnn.core.config import flatten
+from ospnn.sim.learning import LEARNING_COLUMNS, learning_columns
 from ospnn.sim.metrics import METRIC_COLUMNS, metric_columns
 from ospnn.sim.sweep.errors import SweepError
 from ospnn.sim.sweep.spec import SweepSpec
@@ -22,8 +23,9 @@ from ospnn.sim.sweep.worker import RunOutcome
 
 FIXED_BEFORE = ("run_key", "controller")
 """The columns before the axes."""
-FIXED_AFTER = ("status", "diverged", "detail", *METRIC_COLUMNS, "wall_s", "config_digest")
-"""The columns after the axes."""
+FIXED_AFTER = ("status", "diverged", "detail", *METRIC_COLUMNS, "wall_s", "config_digest", *LEARNING_COLUMNS)
+"""The columns after the axes. The learning columns came last (issue 20): a database written before
+them gets them added, empty for its earlier rows, when it is opened to record more."""
 DB_FORMAT = "ospnn-sweep-1"
 """``sweep_meta.format`` of an ospnn sweep database."""
 
@@ -232,12 +234,18 @@ class SweepDatabase:
                                *(f"{_quote(k)} {_SQL_TYPES[kind]}" for k, kind in self.kinds.items()),
                                f"{_quote('status')} TEXT NOT NULL", f"{_quote('diverged')} INTEGER",
                                f"{_quote('detail')} TEXT", *(f"{_quote(c)} REAL" for c in METRIC_COLUMNS),
-                               f"{_quote('wall_s')} REAL", f"{_quote('config_digest')} TEXT"]
+                               f"{_quote('wall_s')} REAL", f"{_quote('config_digest')} TEXT",
+                               *(f"{_quote(c)} REAL" for c in LEARNING_COLUMNS)]
                     self.conn.execute("CREATE TABLE sweep_meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
                     self.conn.execute(f"CREATE TABLE runs ({', '.join(columns)})")
                     self.conn.executemany("INSERT INTO sweep_meta VALUES (?, ?)",
                                           [("format", DB_FORMAT), ("axes", json.dumps(axes)), *record])
-                elif rows == 0 and same_spec and meta.get("spec_digest") != spec.digest():
+                else:  # columns added since the database was made: appended, empty for its rows
+                    present = {r[1] for r in self.conn.execute("PRAGMA table_info(runs)")}
+                    for c in LEARNING_COLUMNS:
+                        if c not in present:
+                            self.conn.execute(f"ALTER TABLE runs ADD COLUMN {_quote(c)} REAL")
+                if meta is not None and rows == 0 and same_spec and meta.get("spec_digest") != spec.digest():
                     # an empty database of another spec: it is this spec's now, and says so
                     self.conn.executemany("INSERT OR REPLACE INTO sweep_meta VALUES (?, ?)", record)
         except sqlite3.Error as exc:
@@ -296,7 +304,8 @@ class SweepDatabase:
         row = {"run_key": outcome.run_key, "controller": outcome.controller, "status": outcome.status,
                "diverged": None if outcome.diverged is None else int(outcome.diverged), "detail": outcome.detail,
                **metric_columns(outcome),
-               "wall_s": outcome.wall_s, "config_digest": outcome.config_digest}
+               "wall_s": outcome.wall_s, "config_digest": outcome.config_digest,
+               **learning_columns(outcome.learning)}
         row.update({k: _db_value(v) for k, v in values.items()})
         try:
             with self.transaction():

@@ -19,6 +19,7 @@ from ospnn.core.cache import content_key
 from ospnn.core.config import Config, config_from_dict
 from ospnn.core.errors import OspnnError
 from ospnn.sim.compiled import build_counts, build_loop, simulate
+from ospnn.sim.learning import LearningDiagnostics, transient_time
 from ospnn.sim.metrics import AxisErrors, run_metrics
 from ospnn.sim.gains import resolve_gains
 from ospnn.sim.scenario import ScenarioError, make_scenario
@@ -60,6 +61,8 @@ class RunOutcome:
     """Wall-clock time of the simulation itself (s)."""
     config_digest: str | None = None
     """``Config.digest()`` of the run's configuration; None when it was invalid."""
+    learning: LearningDiagnostics | None = None
+    """The NN's weight norms and excitation (:mod:`ospnn.sim.learning`); None for the other controllers."""
 
 
 _MODELS: OrderedDict = OrderedDict()
@@ -118,9 +121,9 @@ def run_task(task: RunTask) -> RunOutcome:
     except OspnnError as exc:
         return RunOutcome(task.run_key, task.controller, STATUS_ERROR, None, f"{type(exc).__name__}: {exc}",
                           config_digest=digest)
-    m = run_metrics(run, config.trajectory.period)
+    m = run_metrics(run, config.trajectory.period, transient_time(config))
     return RunOutcome(task.run_key, task.controller, m.status, m.diverged, m.detail, m.steady_max_abs_error_mm,
-                      m.max_abs_error_mm, m.rms_error_mm, m.max_orientation_error_deg, m.wall_s, digest)
+                      m.max_abs_error_mm, m.rms_error_mm, m.max_orientation_error_deg, m.wall_s, digest, m.learning)
 
 
 def run_batch(tasks: Sequence[RunTask], topic: str | None = None,
