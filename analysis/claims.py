@@ -71,7 +71,7 @@ def _completed_share(frame, where: Mapping) -> float | None:
     return float((rows["status"] == "completed").mean()) if len(rows) else None
 
 
-def claim_figures(study=None, studies: Mapping | None = None, lyapunov=None) -> dict[str, float | None]:
+def claim_figures(study=None, studies: Mapping | None = None, lyapunov=None, theorem=None) -> dict[str, float | None]:
     """The figures every claim needs, flat: ``sim.nn.x`` (mm), ``payload2.id.y``, ...
 
     Parameters
@@ -83,6 +83,8 @@ def claim_figures(study=None, studies: Mapping | None = None, lyapunov=None) -> 
         :func:`ospnn.sim.comparison.run_studies`'s results (any subset).
     lyapunov : LyapunovFigures, optional
         The Lyapunov analysis of :func:`ospnn.analysis.verify.run_verify`.
+    theorem : TheoremTests, optional
+        w_M over the region, the counterexample search and the tightness (:mod:`ospnn.analysis.theorem`).
     """
     studies = studies or {}
     out: dict[str, float | None] = {}
@@ -134,7 +136,40 @@ def claim_figures(study=None, studies: Mapping | None = None, lyapunov=None) -> 
                             ("constructed_fraction_Vdot_negative_where_w_within_wM",
                              check.fraction_Vdot_negative_where_w_within_wM)):
             out[f"lyapunov.{name}"] = None if value is None else float(value)
+        out["lyapunov.ZM"] = float(b.ZM)
+    out.update(_theorem_figures(theorem))
+    out.update(_learning_figures(None if theorem is None else theorem.learning))
     return out
+
+
+def _theorem_figures(theorem) -> dict[str, float | None]:
+    """``theorem.*``: (a) w_M over the region, (b) the search, (c) the bounds over the observed."""
+    if theorem is None:
+        return {}
+    a, b, c = theorem.region, theorem.search, theorem.tightness
+    worst = b.worst
+    figures = {
+        "theorem.wM_run": a.wM_run, "theorem.wM_region": a.wM_region, "theorem.region_starts": a.starts,
+        "theorem.br_region": a.br, "theorem.bZ_region": a.bZ, "theorem.search_starts": b.starts,
+        "theorem.search_feasible": b.feasible, "theorem.counterexamples": b.counterexamples,
+        "theorem.largest_Vdot": b.largest_Vdot, "theorem.largest_Vdot_over_r": b.largest_Vdot_over_r,
+        "theorem.largest_Vdot_without_orientation": b.largest_Vdot_without_orientation,
+        "theorem.worst_Vdot_orientation": None if worst is None else worst.Vdot_orientation,
+        "theorem.worst_rhs_55": None if worst is None else worst.rhs_55,
+        "theorem.wM_over_largest_w": c.wM_over_largest_w, "theorem.br_over_largest_r": c.br_over_largest_r,
+        "theorem.bZ_over_largest_Z_tilde": c.bZ_over_largest_Z_tilde,
+    }
+    return {k: None if v is None else float(v) for k, v in figures.items()}
+
+
+def _learning_figures(ld) -> dict[str, float | None]:
+    """``learning.*``: the analysed NN run's largest ‖Ẑ‖, the growth of its envelope at the end and the
+    smallest excitation of each network (:class:`~ospnn.sim.learning.LearningDiagnostics`)."""
+    if ld is None:
+        return {}
+    return {"learning.max_weight_norm": float(ld.max_weight_norm),
+            "learning.weight_growth_last_tenth": float(ld.weight_growth_last_tenth),
+            **{f"learning.pe_min_{net}": None if n.pe_min is None else float(n.pe_min) for net, n in ld.networks.items()}}
 
 
 # ----------------------------------------------------------------------------- verdicts
@@ -237,9 +272,10 @@ def _observer(fig) -> Claim:
 
 def _bounds(fig) -> Claim:
     id_, source = "lyapunov-bounds", "paper §3, (56)-(57)"
-    claim = "‖r‖ and ‖Z̃‖ stay within the ultimate bounds br and bZ̃; how tight the bounds are."
-    criterion = ("largest post-transient ‖r‖ <= br and largest ‖Z̃‖ <= bZ̃ (the tightest fit of the family); "
-                 "tightness: each bound over the largest observed value")
+    claim = ("‖r‖ and ‖Z̃‖ stay within the ultimate bounds br and bZ̃ computed with w_M the largest ‖w‖ along the "
+             "run; how tight the bounds are.")
+    criterion = ("largest post-transient ‖r‖ <= br and largest ‖Z̃‖ <= bZ̃ (the tightest fit of the family, w_M "
+                 "from the run); tightness: each bound over the largest observed value")
     keys = ("lyapunov.br", "lyapunov.max_r_norm_post_transient", "lyapunov.bZ", "lyapunov.max_Z_tilde_norm")
     used = {k: fig.get(k) for k in keys}
     br, r, bz, z = (used[k] for k in keys)
@@ -251,8 +287,10 @@ def _bounds(fig) -> Claim:
 
 def _vdot(fig) -> Claim:
     id_, source = "lyapunov-vdot-outside", "paper §3, (47)-(57)"
-    claim = "Outside the bounds (56)-(57), V of (47) decreases (V̇ < 0)."
-    criterion = "V̇ < 0 at every constructed state with ‖r‖ > br or ‖Z̃‖ > bZ̃ (sampled over the region)"
+    claim = ("Outside the bounds (56)-(57) from the run's w_M, V of (47) decreases (V̇ < 0) at states sampled "
+             "over the region, whether or not ‖w‖ <= w_M holds there.")
+    criterion = ("V̇ < 0 at every constructed state with ‖r‖ > br or ‖Z̃‖ > bZ̃ (sampled over the region; the "
+                 "assumption ‖w‖ <= w_M is not imposed: the share where it held is given)")
     keys = ("lyapunov.constructed_states", "lyapunov.constructed_fraction_Vdot_negative",
             "lyapunov.constructed_worst_Vdot", "lyapunov.constructed_fraction_w_within_wM",
             "lyapunov.constructed_fraction_Vdot_negative_where_w_within_wM")
@@ -270,6 +308,81 @@ def _vdot(fig) -> Claim:
     if worst is not None:
         value += f"; worst V̇ = {worst:.3g}"
     return Claim(id_, claim, source, criterion, value, bool(frac == 1.0), used)
+
+
+GROWTH_TOLERANCE = 0.01
+"""The weights have settled when the envelope of ‖Ẑ‖ grows by less than this over the last 10 % of the run."""
+
+
+def _w_bounded_over_region(fig) -> Claim:
+    id_, source = "lyapunov-w-bounded-region", "paper §3.3, (37)"
+    claim = "The whole error stays within w_M over the region, ‖w‖ <= w_M (37), for the w_M the bounds use."
+    criterion = ("largest ‖w‖ over the region (IPOPT: q, q̇ in the region, ẋr, ẍr in the run's envelope, weights "
+                 "within the run's largest ‖Z̃‖ of Z) <= w_M of Table 3.1 (the largest along the run)")
+    keys = ("theorem.wM_region", "theorem.wM_run", "theorem.region_starts", "theorem.br_region", "theorem.bZ_region")
+    used = {k: fig.get(k) for k in keys if k in fig}
+    region, run = used.get("theorem.wM_region"), used.get("theorem.wM_run")
+    if region is None or run is None:
+        return Claim(id_, claim, source, criterion, _missing("the maximisation over the region"), None, used)
+    if not math.isfinite(region):
+        return Claim(id_, claim, source, criterion, "‖w‖ is unbounded over the region", False, used)
+    value = (f"over the region ‖w‖ reaches {region:.4g} ({region / run:.3g}x the run's w_M = {run:.4g}; "
+             f"{int(used.get('theorem.region_starts') or 0)} starts); with it b_r = {used.get('theorem.br_region'):.4g}, "
+             f"b_Z̃ = {used.get('theorem.bZ_region'):.4g}")
+    return Claim(id_, claim, source, criterion, value, bool(region <= run * (1 + 1e-9)), used)
+
+
+def _no_counterexample(fig) -> Claim:
+    id_, source = "lyapunov-vdot-assumptions", "paper §3.4, (55)"
+    claim = ("Wherever the theorem's assumptions hold (state in the region, ‖w‖ <= w_M of the region, ‖Z‖ <= Z_M), "
+             "V̇ < 0 outside the bounds (56)-(57).")
+    criterion = ("no state with V̇ > 0 (beyond rounding) found by IPOPT maximising the exact V̇ of (47) with ‖r‖ >= "
+                 "b_r or ‖Z̃‖ >= b_Z̃; none found is 'no counterexample in N starts', not a proof")
+    keys = ("theorem.search_starts", "theorem.search_feasible", "theorem.counterexamples", "theorem.largest_Vdot",
+            "theorem.largest_Vdot_without_orientation", "theorem.worst_Vdot_orientation", "theorem.worst_rhs_55")
+    used = {k: fig.get(k) for k in keys if k in fig}
+    starts, found = used.get("theorem.search_starts"), used.get("theorem.counterexamples")
+    if not starts or found is None:
+        return Claim(id_, claim, source, criterion, _missing("the counterexample search"), None, used)
+    largest = used.get("theorem.largest_Vdot")
+    without = used.get("theorem.largest_Vdot_without_orientation")
+    if found:
+        value = (f"counterexample: V̇ = {largest:.4g} > 0 ({int(found)} of {int(used.get('theorem.search_feasible') or 0)} "
+                 f"feasible ends of {int(starts)} starts); the orientation error's rate gives "
+                 f"{used.get('theorem.worst_Vdot_orientation'):.4g} of it, which (55) leaves out (ė = ẋd − J q̇ is "
+                 f"the rate of the position error only); without that term the largest V̇ is {without:.4g}")
+    else:
+        value = (f"no counterexample in {int(starts)} starts (largest V̇ {largest if largest is None else f'{largest:.4g}'}"
+                 f" over {int(used.get('theorem.search_feasible') or 0)} feasible ends)")
+    return Claim(id_, claim, source, criterion, value, not found, used)
+
+
+def _tightness(fig) -> Claim:
+    id_, source = "lyapunov-tightness", "paper §3.4, (56)-(57)"
+    claim = "Each bound, with w_M of the region, holds on the run; how loose each is."
+    criterion = "w_M over the largest ‖w‖, b_r over the largest post-transient ‖r‖, b_Z̃ over the largest ‖Z̃‖: each >= 1"
+    keys = ("theorem.wM_over_largest_w", "theorem.br_over_largest_r", "theorem.bZ_over_largest_Z_tilde")
+    used = {k: fig.get(k) for k in keys if k in fig}
+    if any(used.get(k) is None for k in keys):
+        return Claim(id_, claim, source, criterion, _missing("the bounds with the region's w_M"), None, used)
+    w, r, z = (used[k] for k in keys)
+    value = f"w_M {w:.3g}x, b_r {r:.3g}x, b_Z̃ {z:.3g}x the largest observed"
+    return Claim(id_, claim, source, criterion, value, bool(min(w, r, z) >= 1.0), used)
+
+
+def _weights_bounded(fig) -> Claim:
+    id_, source = "weights-bounded", "paper §3.4 (UUB of Z̃), Fig. 2"
+    claim = "The NN's weight estimates stay bounded and settle (the analysed NN run, that of §4.1)."
+    criterion = (f"largest ‖Ẑ‖ <= Z_M + b_Z̃ (‖Ẑ‖ <= ‖Z‖ + ‖Z̃‖ on the UUB set) and the envelope of ‖Ẑ‖ grows by "
+                 f"less than {100 * GROWTH_TOLERANCE:g} % over the last 10 % of the run")
+    keys = ("learning.max_weight_norm", "learning.weight_growth_last_tenth", "lyapunov.ZM", "lyapunov.bZ")
+    used = {k: fig.get(k) for k in keys if k in fig}
+    if any(used.get(k) is None for k in keys):
+        return Claim(id_, claim, source, criterion, _missing("the NN run's learning diagnostics or Z_M"), None, used)
+    top, growth, ZM, bZ = (used[k] for k in keys)
+    value = (f"largest ‖Ẑ‖ = {top:.3g} ({top / ZM:.3g}x Z_M = {ZM:.3g}; Z_M + b_Z̃ = {ZM + bZ:.3g}); envelope change "
+             f"over the last 10 %: {100 * growth:+.2g} %")
+    return Claim(id_, claim, source, criterion, value, bool(top <= ZM + bZ and growth < GROWTH_TOLERANCE), used)
 
 
 CLAIMS: tuple[Callable[[Mapping], Claim], ...] = (
@@ -296,6 +409,10 @@ CLAIMS: tuple[Callable[[Mapping], Claim], ...] = (
         diverged=False),
     _bounds,
     _vdot,
+    _w_bounded_over_region,
+    _no_counterexample,
+    _tightness,
+    _weights_bounded,
 )
 """Every claim, in the report's order: each a function of the figures alone."""
 
@@ -305,11 +422,11 @@ def evaluate_claims(figures: Mapping[str, float | None]) -> tuple[Claim, ...]:
     return tuple(make(figures) for make in CLAIMS)
 
 
-def compute_claims(study=None, studies: Mapping | None = None, lyapunov=None) -> tuple[Claim, ...]:
+def compute_claims(study=None, studies: Mapping | None = None, lyapunov=None, theorem=None) -> tuple[Claim, ...]:
     """:func:`evaluate_claims` of :func:`claim_figures`. The real-time claims come from the
     ``realtime`` and ``observer`` studies (which vary the model error too), not from the report's
     §4.2 comparison."""
-    return evaluate_claims(claim_figures(study, studies, lyapunov))
+    return evaluate_claims(claim_figures(study, studies, lyapunov, theorem))
 
 
 def format_claims(claims) -> str:

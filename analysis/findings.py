@@ -171,7 +171,8 @@ def collect_findings(config: Config | None = None, *, simulate_dir: Path | None 
             claims = _optional("claims", "ospnn.analysis.claims.compute_claims",
                                lambda: compute_claims(tracking_summary,
                                                       {} if isinstance(studies, Unavailable) else studies,
-                                                      None if isinstance(analysis, Unavailable) else analysis.lyapunov),
+                                                      None if isinstance(analysis, Unavailable) else analysis.lyapunov,
+                                                      None if isinstance(analysis, Unavailable) else analysis.theorem),
                                timings)
     if bench is None:
         seconds = bench_seconds or (COMPILED_SECONDS, REFERENCE_SECONDS)

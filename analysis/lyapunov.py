@@ -57,6 +57,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.special import expit
 
 from ospnn.analysis.evaluate import batch
 from ospnn.core.config import NNConfig
@@ -108,9 +109,22 @@ class FitSummary(Result):
     """b_Z̃ (57) (dimensionless)."""
     max_relative_rms: float
     """The worst network's RMS residual / RMS target over the fit samples (dimensionless)."""
+    residuals: Mapping[str, float] = field(default_factory=dict)
+    """Each network's (M, B, g, f) RMS residual / RMS target over the fit samples (dimensionless):
+    printed beside the bounds, so that a tight bound on a poor fit shows as such."""
 
     def describe(self) -> str:
         return f"first layer {self.first_layer}, relative ridge {self.ridge:g}"
+
+    def residuals_text(self) -> str:
+        """``"M 0.23, B 0.94, g 0.18, f 0.98"``: the relative residuals, for tables and lines."""
+        return ", ".join(f"{net} {value:.2g}" for net, value in self.residuals.items())
+
+
+GOOD_FIT_RESIDUAL = 0.5
+"""A fit whose every network's relative RMS residual is at most this is "good" (the ideal weights
+approximate the terms); the figures give the tightest b_r among the good fits beside the tightest
+of all."""
 
 
 @dataclass(frozen=True)
@@ -123,7 +137,7 @@ class RunBounds(Result):
     wM: float
     """Bound on the whole error ‖w‖ ≤ w_M (37), the largest along the run (N, N m mixed)."""
     Kv_m: float
-    """Smallest eigenvalue of the NN controller's Kv (N s/m or N m s/rad: mixed)."""
+    """Smallest eigenvalue of the NN controller's Kv over the task's rows (N s/m or N m s/rad: mixed)."""
     kappa: float
     """e-modification gain κ (dimensionless)."""
     br: float
@@ -307,6 +321,12 @@ class LyapunovFigures(Result):
     """The plain fit: the controller's seeded V0, second layer at the requested ridge (0 by default)."""
     tightest_bZ_fit: FitSummary
     """The family's smallest b_Z̃ (often the same fit)."""
+    good_fit: FitSummary | None
+    """The smallest b_r among the fits whose every residual is at most :data:`GOOD_FIT_RESIDUAL`
+    (None when no fit is that good)."""
+    best_residual_fit: FitSummary
+    """The fit of the smallest worst residual: how well the architecture can approximate the terms,
+    and what its bounds are."""
     family: tuple[FitSummary, ...]
     """Every fit tried: each first layer with each ridge."""
     constructed_states: ConstructedStateCheck
@@ -335,7 +355,8 @@ class IdealWeights:
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-x))
+    """1 / (1 + exp(−x)), elementwise, without overflow for large |x|."""
+    return expit(x)
 
 
 def network_input(net: str, q: np.ndarray, dq: np.ndarray, friction_input: str = _DEFAULT_FRICTION_INPUT) -> np.ndarray:
@@ -483,6 +504,108 @@ def first_layer_choices(config, z: dict[str, np.ndarray], learned: dict | None =
     return out
 
 
+TRAINED_FIRST_LAYER_RIDGES = (1e-5, 1e-4)
+"""Relative first-layer ridges ρ_V of the trained first layers (:func:`train_first_layer`)."""
+TRAINING_SECOND_LAYER_RIDGE = 1e-6
+"""Relative second-layer ridge while the first layer is trained (it keeps W finite where the
+hidden units become nearly collinear; the family then refits W at every ridge)."""
+TRAINING_ITERATIONS = 15
+"""Levenberg-Marquardt steps of :func:`train_first_layer`."""
+TRAINING_SAMPLES = 600
+"""Fit samples the first layer is trained on (the first ones; the second layer uses them all)."""
+TRAINED_FROM = (PLAIN_FIRST_LAYER, "learned V(T)")
+"""The first layers the training starts from (those of the family that exist)."""
+
+
+def _regularised_fit(V: np.ndarray, z: np.ndarray, Y: np.ndarray, rho_V: float, ridge_W: float):
+    """(W, E, cost) for the first layer V: W the ridge least squares (relative ``ridge_W``),
+    E = Y − σ(zV) W, cost = ‖E‖² + ridge_W s_max² ‖W‖² + rho_V ‖Y‖² ‖V‖²."""
+    Phi = sigmoid(z @ V)
+    s = _thin_svd(Phi, Y)[0]
+    W = ridge_fits(Phi, Y, (ridge_W,))[0][0]
+    E = Y - Phi @ W
+    cost = np.sum(E**2) + ridge_W * (s[0] ** 2 if s.size else 0.0) * np.sum(W**2) + rho_V * np.sum(Y**2) * np.sum(V**2)
+    return W, E, float(cost)
+
+
+def train_first_layer(V0: np.ndarray, z: np.ndarray, Y: np.ndarray, rho_V: float,
+                      ridge_W: float = TRAINING_SECOND_LAYER_RIDGE,
+                      iterations: int = TRAINING_ITERATIONS) -> np.ndarray:
+    """The first layer V (l x k) that lowers the fit's residual, from ``V0``.
+
+    Variable projection: for each V the second layer is its ridge least squares W(V), so the
+    cost ‖Y − σ(zV) W(V)‖² + ridge_W s_max² ‖W‖² + rho_V ‖Y‖² ‖V‖² depends on V alone, and
+    Levenberg-Marquardt steps minimise it with Kaufman's Jacobian: the derivative of the
+    residual along V_lj is −P⊥ (z_l σ'_j) W_j, P⊥ the projector off the span of σ(zV), so the
+    Gauss-Newton matrix is H = (AᵀA) ∘ (W Wᵀ) with A the projected z_l σ'_j columns (l k of
+    them); the step solves (H + μ λmax(H) I + ρ_V ‖Y‖² I) δ = −∇cost / 2. A step is kept only when
+    it lowers the cost (μ then shrinks; else it grows and the step is retried); the first-layer
+    ridge keeps V from growing without bound (steep units for friction's sign would make Z_M,
+    hence b_r, useless).
+
+    Parameters
+    ----------
+    V0 : ndarray, shape (l, k)
+    z : ndarray, shape (N, l)
+    Y : ndarray, shape (N, m)
+    rho_V, ridge_W : float
+        Relative ridges of the first and (while training) second layer.
+    iterations : int
+        Levenberg-Marquardt steps at most.
+
+    Returns
+    -------
+    V : ndarray, shape (l, k)
+        Never of a higher cost than ``V0``.
+    """
+    V = np.array(V0, dtype=float)
+    N, l = z.shape
+    k = V.shape[1]
+    node = np.tile(np.arange(k), l)  # hidden node of each entry of V.ravel() (index li k + j)
+    lam_V = rho_V * float(np.sum(Y**2))
+    W, E, cost = _regularised_fit(V, z, Y, rho_V, ridge_W)
+    damping = 1e-3
+    for _ in range(iterations):
+        Phi = sigmoid(z @ V)
+        raw = (z[:, :, None] * (Phi * (1 - Phi))[:, None, :]).reshape(N, l * k)  # z_l σ'_j
+        Q = np.linalg.qr(Phi)[0]
+        A = raw - Q @ (Q.T @ raw)
+        H = (A.T @ A) * (W @ W.T)[np.ix_(node, node)]
+        g = np.einsum("na,na->a", raw, (E @ W.T)[:, node]) - lam_V * V.ravel()
+        # one eigendecomposition per step: every damping tried is then a product, not a factorisation
+        values, vectors = np.linalg.eigh(H)
+        scale = max(float(values[-1]), 1e-300)
+        projected = vectors.T @ g
+        while damping < 1e8:
+            step = vectors @ (projected / (np.maximum(values, 0.0) + (damping + 1e-12) * scale + lam_V))
+            V_new = V + step.reshape(l, k)
+            W_new, E_new, cost_new = _regularised_fit(V_new, z, Y, rho_V, ridge_W)
+            if cost_new < cost:
+                V, W, E, cost = V_new, W_new, E_new, cost_new
+                damping = max(damping / 4, 1e-12)
+                break
+            damping *= 4
+        else:
+            break
+    return V
+
+
+def trained_first_layers(first_layers: Mapping[str, dict], z: dict[str, np.ndarray], targets: dict[str, np.ndarray],
+                         rhos=TRAINED_FIRST_LAYER_RIDGES, samples: int = TRAINING_SAMPLES) -> dict[str, dict]:
+    """``{"<start> trained, rho_V <ρ>": {net: V}}``: :func:`train_first_layer` from each first
+    layer of ``first_layers`` named in :data:`TRAINED_FROM`, at each first-layer ridge, on the
+    first ``samples`` fit samples."""
+    out = {}
+    for label in TRAINED_FROM:
+        if label not in first_layers:
+            continue
+        for rho in rhos:
+            out[f"{label} trained, rho_V {rho:g}"] = {
+                net: train_first_layer(first_layers[label][net], z[net][:samples], targets[net][:samples], rho)
+                for net in NETWORKS}
+    return out
+
+
 def fit_ideal_weights(model, config, q: np.ndarray, dq: np.ndarray, ridge: float = 0.0,
                       V: dict | None = None, targets: dict | None = None) -> IdealWeights:
     """Fit every network's W to its true term over the states (q, dq) (N, n), first layer fixed.
@@ -538,6 +661,12 @@ def ultimate_bounds(wM: float, ZM: float, Kv_m: float, kappa: float) -> tuple[fl
     br = (wM + kappa * ZM**2 / 4) / Kv_m
     bZ = np.sqrt(wM / kappa + ZM**2 / 4) + ZM / 2
     return float(br), float(bZ)
+
+
+def smallest_kv(config) -> float:
+    """Kv,m: the smallest of the NN's Kv over the task's rows (all six for the pose task, the three
+    position rows for the position task) (N s/m or N m s/rad)."""
+    return float(min(config.controllers.nn.kv[:_dims(config)[1]]))
 
 
 def inverse_gains(config) -> tuple[np.ndarray, np.ndarray]:
@@ -669,6 +798,12 @@ class RunContext:
     terms: StateTerms
     Mx: np.ndarray
     r_norm_logged: np.ndarray
+    q: np.ndarray
+    """Joint positions (N, n) (rad)."""
+    dq: np.ndarray
+    """The velocities the controller saw (N, n) (rad/s)."""
+    run_states: np.ndarray
+    """The logged controller states (N, ns)."""
 
 
 def run_context(model, config, scenario, run) -> RunContext:
@@ -685,7 +820,8 @@ def run_context(model, config, scenario, run) -> RunContext:
     Mx = batch(model.functions["Mx_p"], run.q, P)
     from ospnn.symbolic.problem import diag_index
 
-    return RunContext(t=run.t, r=r, terms=terms, Mx=Mx, r_norm_logged=run.diag[:, diag_index("r")])
+    return RunContext(t=run.t, r=r, terms=terms, Mx=Mx, r_norm_logged=run.diag[:, diag_index("r")], q=run.q,
+                      dq=run.dq_hat, run_states=run.s_log)
 
 
 def run_signals(model, config, scenario, run, ideal: IdealWeights,
@@ -729,7 +865,7 @@ def check_bounds(config, signals: LyapunovSignals, ZM: float, transient: float |
         transient = default_transient(config)
     t = signals.t
     wM = float(np.max(signals.w_norm))
-    Kv_m, kappa = float(min(cfg.kv)), float(cfg.kappa)
+    Kv_m, kappa = smallest_kv(config), float(cfg.kappa)
     br, bZ = ultimate_bounds(wM, ZM, Kv_m, kappa)
     post = t >= transient
     r_in = signals.r_norm <= br
@@ -758,13 +894,20 @@ def fit_summary(ideal: IdealWeights, wM: float, Kv_m: float, kappa: float) -> Fi
     """A fit's :class:`FitSummary`: its description, ZM, the wM given, br, bZ̃ and its worst residual."""
     br, bZ = ultimate_bounds(wM, ideal.ZM, Kv_m, kappa)
     return FitSummary(first_layer=ideal.first_layer, ridge=ideal.ridge, ZM=ideal.ZM, wM=float(wM), br=br, bZ=bZ,
-                      max_relative_rms=max(r.relative_rms for r in ideal.residuals.values()))
+                      max_relative_rms=max(r.relative_rms for r in ideal.residuals.values()),
+                      residuals={net: r.relative_rms for net, r in ideal.residuals.items()})
+
+
+def good_fit(summaries) -> FitSummary | None:
+    """The smallest b_r among ``summaries`` whose worst residual is at most :data:`GOOD_FIT_RESIDUAL`."""
+    good = [f for f in summaries if f.max_relative_rms <= GOOD_FIT_RESIDUAL]
+    return min(good, key=lambda f: f.br) if good else None
 
 
 def evaluate_family(config, family: list[IdealWeights], context: RunContext) -> list[FitSummary]:
     """:func:`fit_summary` of every fit, wM along the run of ``context``."""
     cfg = config.controllers.nn
-    Kv_m, kappa = float(min(cfg.kv)), float(cfg.kappa)
+    Kv_m, kappa = smallest_kv(config), float(cfg.kappa)
     return [fit_summary(f, float(np.max(np.linalg.norm(whole_error(context.terms, f, norms=False)["w"], axis=1))),
                        Kv_m, kappa) for f in family]
 
@@ -791,9 +934,14 @@ class ClosedLoop:
     lam_i: np.ndarray
 
 
-def closed_loop(model, scenario, config) -> ClosedLoop:
+def closed_loop(model, scenario, config, weight_law=None) -> ClosedLoop:
     """Build :class:`ClosedLoop` for ``config`` (the NN controller's generated expression, the
-    plant at π_plant with the configuration's friction)."""
+    plant at π_plant with the configuration's friction).
+
+    ``weight_law``: a test-only variant of the weight laws (38)-(45), ``(sdot, s, r) -> sdot``
+    (SX: the generated controller's state rate, its state, r of (15)); None: the controller's own
+    (tests/test_theorem.py plants a wrong sign with it, which the counterexample search must find).
+    """
     import casadi as ca
 
     from ospnn.codegen import controllers as ctl
@@ -831,6 +979,8 @@ def closed_loop(model, scenario, config) -> ClosedLoop:
     lam, lam_i = np.asarray(cfg.lam, dtype=float)[:m], np.asarray(cfg.lam_i, dtype=float)[:m]
     eint = s[sl["eint"]]
     r = e_dot + lam * e + lam_i * eint
+    if weight_law is not None:
+        sdot = weight_law(sdot, s, r)
     xdot_r = xdot_d + lam * e + lam_i * eint
     xddot_r = xddot_d + lam * e_dot + lam_i * e
     V_r = 0.5 * ca.dot(r, f["Mx_p"](q, ca.DM(pi_plant)) @ r)
@@ -1006,7 +1156,8 @@ ASSUMPTION = ("ZM and wM are estimates from one fit family and one simulated run
 
 def analyse(model, scenario, config, region, run, q_fit: np.ndarray, dq_fit: np.ndarray, ridge: float = 0.0,
             ridges=DEFAULT_RIDGES, constructed: int = DEFAULT_CONSTRUCTED, seed: int = 0,
-            transient: float | None = None) -> tuple[LyapunovFigures, LyapunovSignals, IdealWeights]:
+            transient: float | None = None, context: RunContext | None = None,
+            ) -> tuple[LyapunovFigures, LyapunovSignals, IdealWeights]:
     """The Lyapunov analysis of one logged NN run (``log_state=True``): ``(figures, signals, chosen fit)``.
 
     Every fit of the family (:func:`first_layer_choices` x ``ridges``, plus ``ridge``) is fitted on
@@ -1021,9 +1172,10 @@ def analyse(model, scenario, config, region, run, q_fit: np.ndarray, dq_fit: np.
     targets = network_targets(model, q_fit, dq_fit, pi)
     learned = unpack_weights(run.s_log[-1], _layout(config))[1] if run.s_log is not None else None
     choices = first_layer_choices(config, z_fit, learned)
+    choices.update(trained_first_layers(choices, z_fit, targets))
     ridges = tuple(ridges) if ridge in ridges else (*ridges, float(ridge))
     family = fit_family(choices, z_fit, targets, ridges)
-    ctx = run_context(model, config, scenario, run)
+    ctx = context or run_context(model, config, scenario, run)
     summaries = evaluate_family(config, family, ctx)
     best = int(np.argmin([f.br for f in summaries]))
     best_bZ = int(np.argmin([f.bZ for f in summaries]))
@@ -1037,7 +1189,8 @@ def analyse(model, scenario, config, region, run, q_fit: np.ndarray, dq_fit: np.
         bounds=bounds,
         fraction_run_in_region=float(np.mean(region.contains(run.q, run.dq))),
         fit_residuals=chosen.residuals, fit=summaries[best], plain_fit=summaries[plain],
-        tightest_bZ_fit=summaries[best_bZ], family=tuple(summaries),
+        tightest_bZ_fit=summaries[best_bZ], good_fit=good_fit(summaries),
+        best_residual_fit=min(summaries, key=lambda f: f.max_relative_rms), family=tuple(summaries),
         constructed_states=check_constructed(model, scenario, config, loop, region, chosen, bounds, run,
                                              constructed, seed),
         evidence=LyapunovEvidence(

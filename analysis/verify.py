@@ -25,11 +25,13 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from ospnn.analysis import linear, lyapunov, properties
+from ospnn.analysis import linear, lyapunov, properties, theorem
 from ospnn.analysis.linear import FilteredErrorLoop, KvLimits, LoopMargins
 from ospnn.analysis.lyapunov import LyapunovFigures, LyapunovSignals
 from ospnn.analysis.properties import PropertyCheck
 from ospnn.analysis.region import RegionError, RegionSummary, make_region
+from ospnn.analysis.theorem import TheoremTests
+from ospnn.core.blas import single_threaded
 from ospnn.core.results import Result, json_field, strict_json_data
 
 DEFAULT_SAMPLES = 2000
@@ -103,6 +105,9 @@ class VerifyResult(Result):
     (``FrictionCheck``), ``"P4"`` (``GravityCheck``), in that order."""
     lyapunov: LyapunovFigures
     """The Lyapunov bounds and fractions."""
+    theorem: TheoremTests | None
+    """w_M over the region, the counterexample search and the tightness of the bounds, for the
+    chosen fit (:mod:`ospnn.analysis.theorem`); None when no starts were asked for."""
     linear: LinearAnalysis
     """The linear analyses."""
     holds: bool
@@ -125,7 +130,8 @@ def verdict(properties: Mapping[str, PropertyCheck]) -> tuple[bool, tuple[str, .
 def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMPLES, seed: int = 0,
                starts: int = DEFAULT_STARTS, fit_samples: int | None = None, ridge: float = 0.0,
                model=None, scenario=None, run=None, linear_grid: dict | None = None,
-               keep_signals: bool = False, constructed: int = lyapunov.DEFAULT_CONSTRUCTED) -> VerifyResult:
+               keep_signals: bool = False, constructed: int = lyapunov.DEFAULT_CONSTRUCTED,
+               region_starts: int = theorem.REGION_STARTS, search_starts: int = theorem.SEARCH_STARTS) -> VerifyResult:
     """Verify P1-P4 on ``region``, estimate and check the Lyapunov bounds, run the linear analyses.
 
     Parameters
@@ -150,11 +156,21 @@ def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMP
         Also keep the time series (:class:`LyapunovSignals`, not in the JSON), for plots.
     constructed : int
         States constructed outside the Lyapunov bound where V̇ is evaluated exactly (0: none).
+    region_starts, search_starts : int
+        IPOPT starts of the maximisation of ‖w‖ over the region and of the counterexample search
+        (:mod:`ospnn.analysis.theorem`; both 0: neither is run).
 
     Returns
     -------
     VerifyResult
     """
+    with single_threaded():  # BLAS threads only stall on the analyses' small matrices (ospnn.core.blas)
+        return _run_verify(config, region, samples, seed, starts, fit_samples, ridge, model, scenario, run,
+                           linear_grid, keep_signals, constructed, region_starts, search_starts)
+
+
+def _run_verify(config, region, samples, seed, starts, fit_samples, ridge, model, scenario, run, linear_grid,
+                keep_signals, constructed, region_starts, search_starts) -> VerifyResult:
     from ospnn.core.config import Config
     from ospnn.sim.compiled import simulate
     from ospnn.sim.gains import resolve_gains
@@ -184,13 +200,18 @@ def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMP
         qf, dqf = q, dq
     if run is None:
         run = simulate(model, scenario, config, "nn", log_state=True)
-    lyap, signals, _ = lyapunov.analyse(model, scenario, config, reg, run, qf, dqf, ridge=ridge,
-                                        constructed=constructed, seed=seed + 2)
+    context = lyapunov.run_context(model, config, scenario, run)
+    lyap, signals, chosen = lyapunov.analyse(model, scenario, config, reg, run, qf, dqf, ridge=ridge,
+                                             constructed=constructed, seed=seed + 2, context=context)
+    tests = None
+    if region_starts > 0 or search_starts > 0:
+        tests = theorem.theorem_tests(model, scenario, config, reg, chosen, context, lyap.bounds,
+                                      max(region_starts, 1), max(search_starts, 1), seed + 3, run=run)
 
     holds, failures = verdict(props)
     return VerifyResult(
         region=reg.describe(model, min(samples, 2000), seed), samples=int(samples), seed=int(seed),
-        optimiser_starts=int(starts), properties=props, lyapunov=lyap,
+        optimiser_starts=int(starts), properties=props, lyapunov=lyap, theorem=tests,
         linear=linear_analyses(config, linear_grid), holds=holds, failures=failures,
         signals=signals if keep_signals else None,
     )
@@ -266,6 +287,9 @@ def format_verify(result: VerifyResult) -> str:
           f"{s[-1].MM:.4g} for distance {s[0].distance:g} -> {s[-1].distance:g} rad\n")
     w("\nLyapunov bounds (estimates, not certified)\n")
     w(_lyapunov_text(ly))
+    if result.theorem is not None:
+        w("\nThe theorem where it can fail (for the fit above)\n")
+        w(_theorem_text(result.theorem))
     w("\nLinear analyses\n")
     for fe in li.filtered_error:
         w(f"  e/r = s/(s^2 + {fe.lam:g} s + {fe.lam_i:g}): poles {_poles(fe.poles)}, centre "
@@ -296,8 +320,12 @@ def _lyapunov_text(ly: LyapunovFigures) -> str:
         f"  tightest br of {len(ly.family)} fits: {ly.fit.describe()} (relative residuals: {res})",
         f"  ZM = {b.ZM:.5g}, wM = {b.wM:.5g}, Kv,m = {b.Kv_m:g}, kappa = {b.kappa:g}: br = {b.br:.5g}, "
         f"bZ = {b.bZ:.5g}",
-        f"  plain fit ({pf.describe()}): ZM = {pf.ZM:.5g}, wM = {pf.wM:.5g}, br = {pf.br:.5g}, bZ = {pf.bZ:.5g}; "
-        f"smallest bZ {zf.bZ:.5g} ({zf.describe()})",
+        f"  plain fit ({pf.describe()}): ZM = {pf.ZM:.5g}, wM = {pf.wM:.5g}, br = {pf.br:.5g}, bZ = {pf.bZ:.5g} "
+        f"(residuals {pf.residuals_text()}); smallest bZ {zf.bZ:.5g} ({zf.describe()})",
+        *(f"  {label} ({f.describe()}): ZM = {f.ZM:.5g}, wM = {f.wM:.5g}, br = {f.br:.5g}, bZ = {f.bZ:.5g} "
+          f"(residuals {f.residuals_text()})"
+          for label, f in ((f"tightest br with every residual <= {lyapunov.GOOD_FIT_RESIDUAL:g}", ly.good_fit),
+                           ("smallest residual", ly.best_residual_fit)) if f is not None),
         f"  br / max ||r|| after {b.transient_s:g} s = {_num(b.br_over_max_r)} (max ||r|| "
         f"{_num(b.max_r_norm_post_transient)}); max ||Z~|| = {b.max_Z_tilde_norm:.5g}",
         f"  run: fraction of time ||r|| <= br: {_num(b.fraction_r_within_br)}, ||Z~|| <= bZ: "
@@ -314,6 +342,28 @@ def _lyapunov_text(ly: LyapunovFigures) -> str:
         x = c.worst
         lines.append(f"  worst V_dot = {x.Vdot:.5g} (V = {x.V:.5g}; {x.kind} outside x {x.scale:.3g}, t = {x.t:.4g} s, "
                      f"||r|| = {x.r_norm:.4g}, ||Z~|| = {x.Z_tilde_norm:.4g}, ||w|| = {x.w_norm:.4g})")
+    return "".join(line + "\n" for line in lines)
+
+
+def _theorem_text(th: TheoremTests) -> str:
+    """The lines of (a) w_M over the region, (b) the counterexample search, (c) tightness."""
+    a, b, c = th.region, th.search, th.tightness
+    lines = [
+        f"  (a) max ||w|| over the region = {a.wM_region:.5g} ({a.ratio:.3g} x the run's wM = {a.wM_run:.5g}; "
+        f"{a.starts} IPOPT starts, {a.source}): br = {a.br:.5g}, bZ = {a.bZ:.5g} with it",
+        f"  (b) {b.verdict}: largest V_dot = {_num(b.largest_Vdot)} over {b.feasible} of {b.starts} starts meeting "
+        f"||w|| <= {b.wM:.4g} and ||r|| >= {b.br:.4g} ({b.starts_r} starts) or ||Z~|| >= {b.bZ:.4g} ({b.starts_Z}); "
+        f"{b.counterexamples} with V_dot > 0; largest V_dot / ||r|| = {_num(b.largest_Vdot_over_r)}; without the "
+        f"orientation-rate term, largest V_dot = {_num(b.largest_Vdot_without_orientation)}",
+    ]
+    if b.worst is not None:
+        x = b.worst
+        lines.append(f"      at ({x.start} start, {x.source}) t = {x.t:.4g} s, ||r|| = {x.r_norm:.4g}, ||Z~|| = "
+                     f"{x.Z_tilde_norm:.4g}, ||w|| = {x.w_norm:.4g}: V_dot = {x.Vdot:.5g} = {x.Vdot_r:.5g} + "
+                     f"{x.Vdot_Z:.5g}, of which the orientation error's rate {x.Vdot_orientation:.5g}; "
+                     f"(55) gives {x.rhs_55:.5g}")
+    lines.append(f"  (c) bounds over the largest observed: wM {c.wM_over_largest_w:.3g} x, br {_num(c.br_over_largest_r, '.3g')} "
+                 f"x, bZ {c.bZ_over_largest_Z_tilde:.3g} x ({'each holds' if c.holds else 'one is exceeded'})")
     return "".join(line + "\n" for line in lines)
 
 

@@ -380,8 +380,8 @@ def _cmd_study(args) -> int:
         from ospnn.analysis.verify import run_verify
         from ospnn.core.results import to_data
 
-        lyapunov = run_verify(config).lyapunov
-        figures = claim_figures(None, results, lyapunov)
+        verified = run_verify(config)
+        figures = claim_figures(None, results, verified.lyapunov, verified.theorem)
         claims = evaluate_claims(figures)
         print(format_claims(claims))
         path = out / "claims.json"

@@ -113,6 +113,15 @@ def discussion(inp) -> list[tuple[str, list[str]]]:
                    else "")
                 + f"but is {_n(b.br / b.max_r_norm_post_transient)}× the largest ‖r‖ after the transient: it proves "
                 "boundedness, not accuracy.")
+        th = analysis.theorem
+        if th is not None:
+            search = th.search
+            found = (f"a state with V̇ = {_n(search.largest_Vdot, 3)} > 0, whose positive part is the orientation "
+                     "error's rate that (55) leaves out" if search.counterexample
+                     else f"no counterexample in {search.starts} starts")
+            para[TOPICS[2]].append(
+                f"Over the region ‖w‖ reaches {_n(th.region.ratio)}× the run's w_M; with that w_M, the search for a "
+                f"counterexample under the theorem's assumptions found {found}.")
         lin = analysis.linear
         if lin.kv_limit_realtime_filter is not None:
             para[TOPICS[2]].append(

@@ -23,6 +23,7 @@ from ospnn.reports.discussion import discussion
 from ospnn.reports.pdf import (
     TEXT_WIDTH, FigureStore, _escape, contents, figure_block, not_available, num, para, plain, spacer, styles, table,
 )
+from ospnn.analysis.lyapunov import GOOD_FIT_RESIDUAL
 from ospnn.sim.metrics import AXES, AxisErrors, RunMetrics
 from ospnn.sim.comparison import STUDIES
 from ospnn.symbolic.problem import CONTROLLER_NAMES, CONTROLLERS
@@ -468,7 +469,8 @@ def properties_section(inp) -> list:
 
 LYAPUNOV_ROWS = (
     ("bound on the ideal weights ‖Z‖ ≤ Z_M (from the fit)", "–", lambda b: b.ZM),
-    ("bound on the whole error ‖w‖ ≤ w_M (37), along the run", "N, N m", lambda b: b.wM),
+    ("bound on the whole error ‖w‖ ≤ w_M (37): the largest along the run (over the region: Table 3.5)", "N, N m",
+     lambda b: b.wM),
     ("smallest eigenvalue of Kv", "1/s", lambda b: b.Kv_m),
     ("e-modification gain κ", "–", lambda b: b.kappa),
     ("b_r = (w_M + κ Z_M²/4) / Kv,m (56)", "m/s, rad/s", lambda b: b.br),
@@ -526,13 +528,22 @@ def lyapunov_section(inp, store: FigureStore) -> list:
     ]))
     if family:  # the analysis always fits a family; kept for a hand-made LyapunovFigures without one
         shown = sorted(family, key=lambda f: f.br)[:8]
+        extra = [(label, f) for label, f in ((f"tightest b_r with every residual ≤ {GOOD_FIT_RESIDUAL:g}", ly.good_fit),
+                                              ("smallest residual", ly.best_residual_fit)) if f is not None]
         out.append(KeepTogether([
             table([["first layer", "ridge (–)", "Z_M (–)", "w_M (N, N m)", "b_r (m/s, rad/s)", "b_Z̃ (–)",
-                    "worst rel. RMS residual (–)"]],
-                  [[f.first_layer, num(f.ridge), num(f.ZM), num(f.wM), num(f.br), num(f.bZ), num(f.max_relative_rms)]
-                   for f in shown], numeric_from=1, font_size=7.5),
+                    "relative RMS residual M, B, g, f (–)"]],
+                  [[f.first_layer, num(f.ridge), num(f.ZM), num(f.wM), num(f.br), num(f.bZ), f.residuals_text()]
+                   for f in shown] + [[f"{label}: {f.first_layer}", num(f.ridge), num(f.ZM), num(f.wM), num(f.br),
+                                       num(f.bZ), f.residuals_text()] for label, f in extra],
+                  numeric_from=1, font_size=7, wrap_text=True,
+                  col_widths=[4.6 * cm, 1.4 * cm, 1.5 * cm, 1.7 * cm, 1.9 * cm, 1.5 * cm, TEXT_WIDTH - 12.6 * cm]),
             caption("Table 3.2.", f"The family of ideal-weight fits, tightest b_r first ({len(shown)} of {len(family)}"
-                    "); the first row is the fit of Table 3.1."),
+                    "), each bound beside its fit's residuals; the first row is the fit of Table 3.1. The last rows: "
+                    "the tightest b_r among the fits that approximate every term (first layers trained by "
+                    "variable-projection Levenberg-Marquardt), and the best approximation the architecture "
+                    "reached. A tight bound comes only with a poor fit: the better the ideal weights approximate "
+                    "Mx, Bx, gx, fx, the larger Z_M and w_M."),
         ]))
     if cs.count:
         rows = [["states constructed (outside the bound set)", f"{cs.count} ({cs.count_outside})"],
@@ -565,6 +576,97 @@ def lyapunov_section(inp, store: FigureStore) -> list:
                   "the estimate ‖Ẑ‖ and the upper bound ‖Z̃‖ ≤ Z_M + ‖Ẑ‖ against b_Z̃."))
         out.append(figure_block(store, "bounds", rfig.bounds_figure(nn, ly, res.signals),
                                 f"<b>Figure 3.1.</b> {cap}"))
+    if res.theorem is not None:
+        out += theorem_section(res.theorem, ly)
+    return out
+
+
+def theorem_section(th, ly) -> list:
+    """Section 3.5: the theorem where it can fail: (a) w_M over the region, (b) the counterexample search
+    under the assumptions, (c) tightness, and whether the weights stay bounded and are excited
+    (:class:`~ospnn.analysis.theorem.TheoremTests`)."""
+    a, b, c, ld = th.region, th.search, th.tightness, th.learning
+    out = [para("3.5 The theorem where it can fail", "H2")]
+    text = (f"(a) Over the region ‖w‖ reaches {num(a.wM_region)}, {num(a.ratio, 2)}× the largest along the run "
+            f"({num(a.wM_run)}): the bounds of Table 3.1 assume more than the region gives. With the region's w_M, "
+            f"b_r = {num(a.br)} and b_Z̃ = {num(a.bZ)}. ")
+    if b.counterexample and b.worst is not None:
+        x = b.worst
+        text += (f"(b) Under the theorem's own assumptions (the state in the region, ‖w‖ ≤ {num(b.wM)}, and ‖r‖ ≥ b_r "
+                 f"or ‖Z̃‖ ≥ b_Z̃) the search found V̇ = {num(x.Vdot)} > 0, a counterexample to (55) for this "
+                 f"scenario, in {b.counterexamples} of {b.feasible} states meeting the assumptions ({b.starts} starts). "
+                 f"The term of V̇ from the orientation error's rate, rᵀ Mx Λ (de/dt − ė) = {num(x.Vdot_orientation)}, "
+                 "accounts for it: (55) takes ė = ẋd − J q̇ as the derivative of e, exact for the position rows, "
+                 "but the rotation vector's rate is −ω only at zero orientation error. Without that term the "
+                 f"largest V̇ is {num(b.largest_Vdot_without_orientation)}, within (55). ")
+    else:
+        text += (f"(b) No counterexample in {b.starts} starts: the largest V̇ over the {b.feasible} states meeting the "
+                 f"assumptions is {num(b.largest_Vdot)} (V̇/‖r‖ at most {num(b.largest_Vdot_over_r)}). ")
+    text += (f"(c) With the region's w_M the bounds are {num(c.wM_over_largest_w, 2)}× (w_M), "
+             f"{num(c.br_over_largest_r, 2)}× (b_r) and {num(c.bZ_over_largest_Z_tilde, 2)}× (b_Z̃) the largest "
+             "values observed.")
+    if ld is not None:
+        pe = ", ".join(f"{net} {num(n.pe_min)}" for net, n in ld.networks.items())
+        text += (f" The weights stay bounded: the largest ‖Ẑ‖ is {num(ld.max_weight_norm)} "
+                 f"({num(ld.max_weight_norm / ly.bounds.ZM, 2)}× Z_M) and its envelope changes by "
+                 f"{100 * ld.weight_growth_last_tenth:+.2g} % over the last 10 % of the run; but no network's hidden "
+                 f"layer is persistently exciting over {ld.pe_window_s:g} s windows (smallest level after "
+                 f"{ld.transient_s:g} s: {pe}; rounding alone gives ~1e-15), so the weights need not converge to "
+                 "any ideal weights.")
+    out.append(answer(text))
+    out.append(KeepTogether([
+        table([["(a) the whole error w of (36)", "value"]], [
+            ["largest ‖w‖ along the run (N, N m)", num(a.wM_run)],
+            ["largest ‖w‖ found over the region (N, N m)", num(a.wM_region)],
+            ["ratio (–)", num(a.ratio)],
+            ["IPOPT starts (solved to tolerance)", f"{a.starts} ({a.converged})"],
+            ["weights within ‖Z − Ẑ‖ ≤ (the run's largest ‖Z̃‖)", num(a.weight_radius)],
+            ["b_r / b_Z̃ with the region's w_M", f"{num(a.br)} / {num(a.bZ)}"],
+        ], col_widths=[TEXT_WIDTH - 5 * cm, 5 * cm], numeric_from=1),
+        caption("Table 3.5.", "w_M over the region for the fit of Table 3.1: " + a.what + "; the maximiser is in "
+                "the report's data (analysis.theorem.region.maximiser), so ‖w‖ can be re-evaluated there."),
+    ]))
+    rows = [["IPOPT starts ('r': ‖r‖ ≥ b_r / 'Z': ‖Z̃‖ ≥ b_Z̃)", f"{b.starts} ({b.starts_r} / {b.starts_Z})"],
+            ["states meeting every assumption", str(b.feasible)],
+            ["of them with V̇ > 0 (beyond rounding)", str(b.counterexamples)],
+            ["largest V̇", num(b.largest_Vdot)],
+            ["largest V̇ of the 'r' starts / largest V̇/‖r‖ of the 'Z' starts",
+             f"{num(b.largest_Vdot_r_starts)} / {num(b.largest_Vdot_over_r_Z_starts)}"],
+            ["largest V̇ without the orientation-rate term", num(b.largest_Vdot_without_orientation)],
+            ["verdict", b.verdict]]
+    if b.worst is not None:
+        x = b.worst
+        rows += [["the state: start, found at", f"'{x.start}', {x.source}"],
+                 ["t (s), ‖r‖, ‖Z̃‖, ‖w‖", f"{num(x.t)}, {num(x.r_norm)}, {num(x.Z_tilde_norm)}, {num(x.w_norm)}"],
+                 ["V̇ = d/dt ½rᵀMx r + d/dt (weight terms)", f"{num(x.Vdot)} = {num(x.Vdot_r)} + {num(x.Vdot_Z)}"],
+                 ["of which rᵀ Mx Λ (de/dt − ė)", num(x.Vdot_orientation)],
+                 ["right side of (55) there", num(x.rhs_55)]]
+    out.append(KeepTogether([
+        table([["(b) the counterexample search", "value"]], rows, col_widths=[TEXT_WIDTH - 5 * cm, 5 * cm],
+              numeric_from=1, wrap_text=True),
+        caption("Table 3.6.", b.what + ". The state (q, q̇, t, the controller state) and the ideal weights are in the "
+                "report's data (analysis.theorem.search), so V̇ can be re-evaluated there."),
+    ]))
+    rows = [["w_M over the largest ‖w‖ along the run", num(c.wM_over_largest_w)],
+            ["b_r over the largest post-transient ‖r‖", num(c.br_over_largest_r)],
+            ["b_Z̃ over the largest ‖Z̃‖", num(c.bZ_over_largest_Z_tilde)]]
+    out.append(KeepTogether([
+        table([["(c) tightness, with the region's w_M", "ratio (–)"]], rows,
+              col_widths=[TEXT_WIDTH - 5 * cm, 5 * cm], numeric_from=1),
+        caption("Table 3.7.", "Each bound against the largest value observed along the run (≥ 1: it holds there)."),
+    ]))
+    if ld is not None:
+        rows = [[net, num(n.max_W_norm), num(n.max_V_norm), num(n.final_W_norm), num(n.final_V_norm), num(n.pe_min),
+                 num(n.pe_median), num(n.pe_final)] for net, n in ld.networks.items()]
+        out.append(KeepTogether([
+            table([["network", "max ‖Ŵ‖", "max ‖V̂‖", "final ‖Ŵ‖", "final ‖V̂‖", "PE min", "PE median", "PE final"]],
+                  rows, numeric_from=1, font_size=7.5),
+            caption("Table 3.8.", f"Learning diagnostics of the analysed NN run (dimensionless): weight norms, and "
+                    f"the persistence of excitation of each network's hidden layer σ̂ (the smallest eigenvalue of the "
+                    f"mean of σ̂σ̂ᵀ over {ld.pe_window_s:g} s windows, {ld.windows} windows after {ld.transient_s:g} s). "
+                    f"All weights: largest ‖Ẑ‖ {num(ld.max_weight_norm)} against Z_M = {num(ly.bounds.ZM)}; envelope "
+                    f"change over the last 10 % {100 * ld.weight_growth_last_tenth:+.2g} %."),
+        ]))
     return out
 
 

@@ -43,6 +43,45 @@ def only_controllers(paths: frozenset[str], controllers, prefix: str = "") -> se
     return {p for p in paths if not any(p == a or p.startswith(a + ".") for a in absent)}
 
 
+NETWORKS = ("M", "B", "g", "f")
+
+
+def learning_keys(prefix: str) -> set[str]:
+    """The key paths of a run's learning diagnostics under ``prefix`` (issue 20: weight norms and
+    persistence of excitation, ospnn.sim.learning.LearningDiagnostics)."""
+    out = {prefix, *(f"{prefix}.{k}" for k in ("final_weight_norm", "max_weight_norm", "networks", "pe_window_s",
+                                               "transient_s", "weight_growth_last_tenth", "windows"))}
+    out |= {f"{prefix}.networks.{n}" for n in NETWORKS}
+    out |= {f"{prefix}.networks.{n}.{k}" for n in NETWORKS for k in (
+        "final_V_norm", "final_W_norm", "max_V_norm", "max_W_norm", "pe_final", "pe_median", "pe_min")}
+    return out
+
+
+def fit_keys(prefix: str) -> set[str]:
+    """The key paths of one ideal-weight fit's summary (ospnn.analysis.lyapunov.FitSummary) under ``prefix``."""
+    return {prefix, *(f"{prefix}.{k}" for k in ("first_layer", "ridge", "ZM", "wM", "br", "bZ", "max_relative_rms",
+                                               "residuals")),
+            *(f"{prefix}.residuals.{n}" for n in NETWORKS)}
+
+
+THEOREM_KEYS = frozenset({  # ospnn verify --json "theorem" (issue 20: the theorem where it can fail)
+    "theorem", "theorem.region", "theorem.search", "theorem.tightness",
+    *(f"theorem.region.{k}" for k in ("wM_run", "wM_region", "ratio", "br", "bZ", "starts", "converged", "source",
+                                      "weight_radius", "xdot_r_envelope", "xddot_r_envelope", "maximiser", "what")),
+    *(f"theorem.region.maximiser.{k}" for k in ("q", "dq", "xdot_r", "xddot_r", "s", "w_norm")),
+    *(f"theorem.search.{k}" for k in ("wM", "ZM", "br", "bZ", "starts", "starts_r", "starts_Z", "feasible",
+                                      "counterexamples", "largest_Vdot", "largest_Vdot_over_r", "largest_Vdot_r_starts",
+                                      "largest_Vdot_over_r_Z_starts", "counterexample", "worst",
+                                      "largest_Vdot_without_orientation", "tolerance", "ideal_weights", "what",
+                                      "verdict")),
+    *(f"theorem.search.worst.{k}" for k in ("start", "source", "q", "dq", "t", "s", "r_norm", "Z_tilde_norm",
+                                            "w_norm", "V", "Vdot", "Vdot_r", "Vdot_Z", "Vdot_orientation", "rhs_55")),
+    *(f"theorem.tightness.{k}" for k in ("wM_over_largest_w", "br_over_largest_r", "bZ_over_largest_Z_tilde",
+                                         "largest_r", "largest_Z_tilde", "holds")),
+    *learning_keys("theorem.learning"),
+})
+
+
 SUMMARY_JSON = frozenset({  # summary.json (config's own keys excluded)
     "config", "config_digest", "controllers", "controllers.id", "controllers.id.detail", "controllers.id.diverged",
     "controllers.id.max_abs_error_mm", "controllers.id.max_abs_error_mm.x", "controllers.id.max_abs_error_mm.y",
@@ -83,6 +122,8 @@ SUMMARY_JSON = frozenset({  # summary.json (config's own keys excluded)
     # issue 24: the RK4 steps the plant needs and its fastest mode
     "scenario.substeps", "scenario.fastest_mode",
     *(f"scenario.fastest_mode.{k}" for k in ("rate_per_s", "joint", "where", "damping_Nms_per_rad", "inertia_kgm2")),
+    # issue 20: the NN run's weight norms and excitation
+    *learning_keys("controllers.nn.learning"),
 })
 
 REALTIME_JSON = frozenset({  # realtime.json, one label as <label>
@@ -155,6 +196,8 @@ REALTIME_JSON = frozenset({  # realtime.json, one label as <label>
     "estimators.<label>.scenario.substeps", "estimators.<label>.scenario.fastest_mode",
     *(f"estimators.<label>.scenario.fastest_mode.{k}"
       for k in ("rate_per_s", "joint", "where", "damping_Nms_per_rad", "inertia_kgm2")),
+    # issue 20: the NN run's weight norms and excitation
+    *learning_keys("estimators.<label>.controllers.nn.learning"),
     "paper_table2_mm.id", "paper_table2_mm.id.x", "paper_table2_mm.id.y", "paper_table2_mm.id.z",
     "paper_table2_mm.nn", "paper_table2_mm.nn.x", "paper_table2_mm.nn.y", "paper_table2_mm.nn.z",
     "paper_table2_mm.pdg", "paper_table2_mm.pdg.x", "paper_table2_mm.pdg.y", "paper_table2_mm.pdg.z",
@@ -284,6 +327,10 @@ VERIFY_JSON = frozenset({  # ospnn verify --json (default region)
     *(f"lyapunov.constructed_states.worst.{k}" for k in (
         "kind", "scale", "t", "q", "dq", "r_norm", "Z_tilde_norm", "w_norm", "V", "Vdot", "Vdot_r", "Vdot_Z",
         "rhs_55")),
+    # issue 20: each fit's residuals beside its bounds, the tightest good fit, the best approximation, the theorem
+    *(k for fit in ("fit", "plain_fit", "tightest_bZ_fit", "family[]", "good_fit", "best_residual_fit")
+      for k in fit_keys(f"lyapunov.{fit}") if k != "lyapunov.family[]"),
+    *THEOREM_KEYS,
 })
 
 MODEL_SUMMARY = frozenset({  # the report's .data.json model_summary

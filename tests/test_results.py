@@ -57,7 +57,9 @@ def test_run_metrics_match_a_direct_computation(samples, step, period, controlle
         assert data["final_weight_norms"] == {name: run.diag[-1, k] for k, name in enumerate(DIAGNOSTICS)
                                               if name != "r"}
     prefix = f"controllers.{controller}."
-    assert key_paths(data) == {p.removeprefix(prefix) for p in SUMMARY_JSON if p.startswith(prefix)}
+    # a synthetic run logs no hidden layers, so it has no learning diagnostics (tests/test_learning.py)
+    assert key_paths(data) == {p.removeprefix(prefix) for p in SUMMARY_JSON
+                               if p.startswith(prefix) and not p.startswith(prefix + "learning")}
     text = table1_text({controller: m})
     ours = "diverged" if m.diverged else f"{m.max_abs_error_mm['x']:8.2f} / {m.steady_max_abs_error_mm['x']:6.2f}"
     assert f"{ours} vs {PAPER_TABLE1[controller]['x']:5.1f}" in text  # a stopped run's figures are never shown

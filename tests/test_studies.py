@@ -414,7 +414,7 @@ def test_dataclass_is_frozen():
 def test_every_claim_is_decided_from_real_rows(tiny_studies, default_verification):
     """The shipped studies' real rows (tiny size) and the default verification feed the claims: every
     claim is decided, and each figure it uses came from completed rows, or the claim says what diverged."""
-    figures = claim_figures(None, tiny_studies[1], default_verification.lyapunov)
+    figures = claim_figures(None, tiny_studies[1], default_verification.lyapunov, default_verification.theorem)
     for claim in evaluate_claims(figures):
         assert isinstance(claim.holds, bool), (claim.id, claim.value)
         for key, value in claim.figures.items():
