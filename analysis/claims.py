@@ -314,6 +314,11 @@ GROWTH_TOLERANCE = 0.01
 """The weights have settled when the envelope of ‖Ẑ‖ grows by less than this over the last 10 % of the run."""
 
 
+def _g4(value) -> str:
+    """A figure in 4 significant digits, or "n/a"."""
+    return "n/a" if value is None else f"{value:.4g}"
+
+
 def _w_bounded_over_region(fig) -> Claim:
     id_, source = "lyapunov-w-bounded-region", "paper §3.3, (37)"
     claim = "The whole error stays within w_M over the region, ‖w‖ <= w_M (37), for the w_M the bounds use."
@@ -327,8 +332,8 @@ def _w_bounded_over_region(fig) -> Claim:
     if not math.isfinite(region):
         return Claim(id_, claim, source, criterion, "‖w‖ is unbounded over the region", False, used)
     value = (f"over the region ‖w‖ reaches {region:.4g} ({region / run:.3g}x the run's w_M = {run:.4g}; "
-             f"{int(used.get('theorem.region_starts') or 0)} starts); with it b_r = {used.get('theorem.br_region'):.4g}, "
-             f"b_Z̃ = {used.get('theorem.bZ_region'):.4g}")
+             f"{int(used.get('theorem.region_starts') or 0)} starts); with it b_r = {_g4(used.get('theorem.br_region'))}, "
+             f"b_Z̃ = {_g4(used.get('theorem.bZ_region'))}")
     return Claim(id_, claim, source, criterion, value, bool(region <= run * (1 + 1e-9)), used)
 
 
@@ -344,16 +349,16 @@ def _no_counterexample(fig) -> Claim:
     starts, found = used.get("theorem.search_starts"), used.get("theorem.counterexamples")
     if not starts or found is None:
         return Claim(id_, claim, source, criterion, _missing("the counterexample search"), None, used)
-    largest = used.get("theorem.largest_Vdot")
-    without = used.get("theorem.largest_Vdot_without_orientation")
+    largest, without, orientation = (_g4(used.get(k)) for k in (
+        "theorem.largest_Vdot", "theorem.largest_Vdot_without_orientation", "theorem.worst_Vdot_orientation"))
+    feasible = int(used.get("theorem.search_feasible") or 0)
     if found:
-        value = (f"counterexample: V̇ = {largest:.4g} > 0 ({int(found)} of {int(used.get('theorem.search_feasible') or 0)} "
-                 f"feasible ends of {int(starts)} starts); the orientation error's rate gives "
-                 f"{used.get('theorem.worst_Vdot_orientation'):.4g} of it, which (55) leaves out (ė = ẋd − J q̇ is "
-                 f"the rate of the position error only); without that term the largest V̇ is {without:.4g}")
+        value = (f"counterexample: V̇ = {largest} > 0 ({int(found)} of {feasible} states meeting the assumptions, "
+                 f"{int(starts)} starts); the orientation error's rate gives {orientation} of it, which (55) leaves "
+                 f"out (ė = ẋd − J q̇ is the rate of the position error only); without that term the largest V̇ is "
+                 f"{without}")
     else:
-        value = (f"no counterexample in {int(starts)} starts (largest V̇ {largest if largest is None else f'{largest:.4g}'}"
-                 f" over {int(used.get('theorem.search_feasible') or 0)} feasible ends)")
+        value = f"no counterexample in {int(starts)} starts (largest V̇ {largest} over {feasible} states meeting them)"
     return Claim(id_, claim, source, criterion, value, not found, used)
 
 

@@ -12,14 +12,20 @@ What is computed exactly and what is an estimate:
   controller's state layout without ∫e); ZM = ‖Z‖ (Frobenius norm of all weights). ZM and wM,
   hence br and bZ̃, depend on the fit, so :func:`fit_family` tries every first layer of
   :func:`first_layer_choices` (the controller's seeded V0, V0 scaled, fresh seeded draws, a draw
-  normalised to the region's inputs, the controller's own V̂ at the end of the run) with every
-  ridge of :data:`DEFAULT_RIDGES`; :func:`analyse` reports the fit with the smallest br (and,
-  apart, the one with the smallest bZ̃) and the plain fit (seeded V0, no ridge). Choosing the
-  tightest of a family is legitimate: the theorem holds for any ideal weights with ‖w‖ ≤ wM.
+  normalised to the region's inputs, the controller's own V̂ at the end of the run) and of
+  :func:`trained_first_layers` (the seeded V0 and the run's V̂ trained further to lower the
+  residual, :func:`train_first_layer`) with every ridge of :data:`DEFAULT_RIDGES`;
+  :func:`analyse` reports the fit with the smallest br (and, apart, the one with the smallest
+  bZ̃), the plain fit (seeded V0, no ridge), the smallest br among the fits that approximate
+  every term (residuals at most :data:`GOOD_FIT_RESIDUAL`) and the best approximation, each with
+  its residuals beside its bounds. Choosing the tightest of a family is legitimate: the theorem
+  holds for any ideal weights with ‖w‖ ≤ wM.
 * **wM (an estimate).** w of (36) is evaluated along the simulated NN run exactly as
   w = η − ξ (34): η = (Mx − M̂x) ẍr + (Bx − B̂x) ẋr + (gx − ĝx) + (fx − f̂x) from the true model
   and the logged estimates (17), ξ (35) from the ideal weights. wM is the largest ‖w(t)‖ over
-  the whole run (transient included): a bound observed on one run, not proven for all states.
+  the whole run (transient included): a bound observed on one run, not proven for all states
+  (:mod:`ospnn.analysis.theorem` maximises ‖w‖ over the region, and searches for a state where
+  V̇ > 0 under the theorem's own assumptions).
 * **Kv,m** = min(kv), **κ** = kappa, from the configuration. Kv mixes units (N s/m for
   position, N m s/rad for orientation); so do r and Z̃, as in the paper.
 * **Run checks (estimates).** After the transient (default: ramp_time + one period), the

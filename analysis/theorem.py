@@ -48,6 +48,8 @@ import casadi as ca
 import numpy as np
 
 from ospnn.analysis import lyapunov
+from ospnn.core.errors import OspnnError
+from ospnn.core.limits import MAX_C_INT
 from ospnn.core.results import Result, json_field, json_property
 from ospnn.sim.compiled import dynamic_parameters
 from ospnn.sim.learning import LearningDiagnostics, learning_diagnostics, transient_time
@@ -81,6 +83,16 @@ R_CEILING = 3.0
 """Every component of r stays within this multiple of b_r."""
 IPOPT = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": 0, "ipopt.tol": 1e-6,
          "ipopt.acceptable_tol": 1e-4, "ipopt.hessian_approximation": "limited-memory"}
+
+
+class TheoremError(OspnnError, ValueError):
+    """A search asked with a number of starts it cannot have (below 1 or above a C int)."""
+
+
+def check_starts(starts: int | None, name: str) -> None:
+    """Refuse a number of IPOPT starts below 1 or above 2³¹ − 1 (None: the default), naming ``name``."""
+    if starts is not None and not 1 <= starts <= MAX_C_INT:
+        raise TheoremError(f"{name} must be between 1 and {MAX_C_INT}, got {starts}")
 
 
 # ----------------------------------------------------------------------------- results

@@ -9,7 +9,9 @@ summary. Its ``to_dict()`` (the one serialiser, :mod:`ospnn.core.results`) is th
     {"region": {...}, "properties": {"P1": {...}, "P2": {...}, "P3": {...}, "P4": {...}},
      "lyapunov": {"ZM", "wM", "Kv_m", "kappa", "br", "bZ", "br_over_max_r", "fraction_r_within_br",
                   "fraction_Z_within_bZ", "fraction_Vdot_negative_outside", "fit", "plain_fit",
-                  "tightest_bZ_fit", "family": [...], "constructed_states": {...}, ...},
+                  "tightest_bZ_fit", "good_fit", "best_residual_fit", "family": [...],
+                  "constructed_states": {...}, ...},
+     "theorem": {"region": {...}, "search": {...}, "tightness": {...}, "learning": {...}},
      "linear": {"filtered_error", "id_loop", "kv_limits", ...}, "holds": bool, "failures": [...]}
 
 :func:`format_verify` renders it as a table; :func:`ospnn.analysis.figures.verify_figures` draws
@@ -158,7 +160,7 @@ def run_verify(config=None, region: str = "default", samples: int = DEFAULT_SAMP
         States constructed outside the Lyapunov bound where V̇ is evaluated exactly (0: none).
     region_starts, search_starts : int
         IPOPT starts of the maximisation of ‖w‖ over the region and of the counterexample search
-        (:mod:`ospnn.analysis.theorem`; both 0: neither is run).
+        (:mod:`ospnn.analysis.theorem`), each at least 1; both 0: neither is run.
 
     Returns
     -------
@@ -180,6 +182,9 @@ def _run_verify(config, region, samples, seed, starts, fit_samples, ridge, model
     config = config or Config()
     if samples < 10:
         raise RegionError(f"samples must be at least 10, got {samples}")
+    if region_starts or search_starts:
+        theorem.check_starts(region_starts, "region_starts")
+        theorem.check_starts(search_starts, "search_starts")
     model = model or load_model(config=config)
     config = resolve_gains(model, config)
     scenario = scenario or make_scenario(model, config)
@@ -206,7 +211,7 @@ def _run_verify(config, region, samples, seed, starts, fit_samples, ridge, model
     tests = None
     if region_starts > 0 or search_starts > 0:
         tests = theorem.theorem_tests(model, scenario, config, reg, chosen, context, lyap.bounds,
-                                      max(region_starts, 1), max(search_starts, 1), seed + 3, run=run)
+                                      region_starts, search_starts, seed + 3, run=run)
 
     holds, failures = verdict(props)
     return VerifyResult(

@@ -230,11 +230,14 @@ def _cmd_bench(args) -> int:
 
 def _cmd_verify(args) -> int:
     from ospnn.analysis.figures import verify_figures
+    from ospnn.analysis.theorem import REGION_STARTS, SEARCH_STARTS, check_starts
     from ospnn.analysis.verify import DEFAULT_SAMPLES, format_verify, run_verify, to_json
     from ospnn.core.cache import write_atomic
     from ospnn.core.config import load_config
 
     config = load_config(args.config)
+    check_starts(args.region_starts, "--region-starts")
+    check_starts(args.search_starts, "--search-starts")
     json_path = output_file(args.json, "--json", create_parents=False) if args.json else None
     out_dir = output_folder(args.out, "--out") if args.out else None
     description = _require_six_joints(config)
@@ -245,7 +248,9 @@ def _cmd_verify(args) -> int:
         create_folder(out_dir, "--out", args.out)
     result = run_verify(config, region=args.region,
                         samples=DEFAULT_SAMPLES if args.samples is None else args.samples,
-                        seed=0 if args.seed is None else args.seed, keep_signals=True)
+                        seed=0 if args.seed is None else args.seed, keep_signals=True,
+                        region_starts=REGION_STARTS if args.region_starts is None else args.region_starts,
+                        search_starts=SEARCH_STARTS if args.search_starts is None else args.search_starts)
     print(format_verify(result), end="")
     if json_path:
         write_atomic(json_path, to_json(result) + "\n")
@@ -486,6 +491,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/verify", help="folder for the plots (default out/verify)")
     p.add_argument("--samples", type=int, default=None, help="samples of the region (default 2000)")
     p.add_argument("--seed", type=int, default=None, help="sampling seed (default 0)")
+    p.add_argument("--region-starts", type=int, default=None,
+                   help="IPOPT starts of the maximisation of ||w|| over the region (default 12)")
+    p.add_argument("--search-starts", type=int, default=None,
+                   help="IPOPT starts of the counterexample search under the theorem's assumptions (default 100)")
     p.set_defaults(run=_cmd_verify)
 
     p = sub.add_parser("sweep", help="run a family of simulations (grid and random axes) on Dask, rows in SQLite",

@@ -166,7 +166,8 @@ def test_id_loop_matches_hand_derivation():
 def test_run_verify_layout_and_cli(setup, tmp_path):
     config, model, scenario = setup
     result = run_verify(config, samples=60, starts=1, model=model, scenario=scenario, keep_signals=True,
-                        linear_grid={"rates": [500.0, 1000.0], "cutoffs_hz": [20.0, 100.0]})
+                        linear_grid={"rates": [500.0, 1000.0], "cutoffs_hz": [20.0, 100.0]},
+                        region_starts=2, search_starts=4)
     data = json.loads(to_json(result))
     for p in ("P1", "P2", "P3", "P4"):
         assert isinstance(data["properties"][p]["holds"], bool)

@@ -40,7 +40,7 @@ def test_verify_exits_1_when_a_property_fails_and_writes_its_json(tmp_path, caps
     config.write_text("[model]\nmax_jacobian_condition = 10.0\n[trajectory]\nnn_duration = 6.0\n")
     path = tmp_path / "v.json"
     assert main(["verify", "--config", str(config), "--samples", "100", "--json", str(path),
-                 "--out", str(tmp_path / "plots")]) == 1
+                 "--out", str(tmp_path / "plots"), "--region-starts", "2", "--search-starts", "4"]) == 1
     captured = capsys.readouterr()
     assert "verdict: FAILED: P4: the region reaches a (near-)singular pose: cond(J) = 11 > 10" in captured.out
     assert captured.err.strip().splitlines()[-1].startswith("ospnn verify: property fails: P4: ")

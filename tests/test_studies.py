@@ -349,6 +349,12 @@ def _base_figures():
     fig.update({"lyapunov.br": 0.5, "lyapunov.max_r_norm_post_transient": 0.1, "lyapunov.bZ": 50.0,
                 "lyapunov.max_Z_tilde_norm": 20.0, "lyapunov.constructed_states": 100.0,
                 "lyapunov.constructed_fraction_Vdot_negative": 1.0, "lyapunov.constructed_worst_Vdot": -0.1})
+    fig.update({"theorem.wM_run": 100.0, "theorem.wM_region": 100.0, "theorem.region_starts": 12.0,
+                "theorem.br_region": 0.5, "theorem.bZ_region": 50.0, "theorem.search_starts": 100.0,
+                "theorem.search_feasible": 80.0, "theorem.counterexamples": 0.0, "theorem.largest_Vdot": -1.0,
+                "theorem.largest_Vdot_without_orientation": -1.0, "theorem.wM_over_largest_w": 1.0,
+                "theorem.br_over_largest_r": 5.0, "theorem.bZ_over_largest_Z_tilde": 2.5,
+                "learning.max_weight_norm": 30.0, "learning.weight_growth_last_tenth": 0.0, "lyapunov.ZM": 25.0})
     return fig
 
 
@@ -365,6 +371,10 @@ FLIPS = {  # claim id: (figure, a value that flips its verdict)
     "lyapunov-bounds": ("lyapunov.max_Z_tilde_norm", 60.0),
     "observer-restores-nn-payload": ("obs_payload2.nn.completed", 0.0),
     "lyapunov-vdot-outside": ("lyapunov.constructed_fraction_Vdot_negative", 0.99),
+    "lyapunov-w-bounded-region": ("theorem.wM_region", 150.0),
+    "lyapunov-vdot-assumptions": ("theorem.counterexamples", 3.0),
+    "lyapunov-tightness": ("theorem.br_over_largest_r", 0.5),
+    "weights-bounded": ("learning.weight_growth_last_tenth", 0.2),
 }
 
 

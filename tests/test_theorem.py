@@ -204,6 +204,7 @@ def test_the_theorem_claims_follow_their_figures():
     assert b.holds is False and "counterexample: V̇ = 3502" in b.value and "orientation" in b.value
     none = _claim(_figures(**{"theorem.counterexamples": 0.0, "theorem.largest_Vdot": -1.0}), "lyapunov-vdot-assumptions")
     assert none.holds is True and none.value.startswith("no counterexample in 100 starts")
+    assert "n/a" in _claim({**f, "theorem.worst_Vdot_orientation": None}, "lyapunov-vdot-assumptions").value
     assert _claim(f, "lyapunov-tightness").holds is True
     assert _claim(_figures(**{"theorem.bZ_over_largest_Z_tilde": 0.9}), "lyapunov-tightness").holds is False
     w = _claim(f, "weights-bounded")
@@ -212,3 +213,12 @@ def test_the_theorem_claims_follow_their_figures():
     assert _claim(_figures(**{"learning.max_weight_norm": 200.0}), "weights-bounded").holds is False
     for id_ in ("lyapunov-w-bounded-region", "lyapunov-vdot-assumptions", "lyapunov-tightness", "weights-bounded"):
         assert _claim({}, id_).holds is None
+
+
+@pytest.mark.parametrize("option", ["--search-starts", "--region-starts"])
+def test_verify_refuses_a_start_count_below_one_in_one_line(option, capsys):
+    from ospnn.cli import main
+
+    assert main(["verify", option, "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"ospnn verify: error: {option} must be between 1 and 2147483647, got 0"]
