@@ -537,7 +537,7 @@ def lyapunov_section(inp, store: FigureStore) -> list:
                    for f in shown] + [[f"{label}: {f.first_layer}", num(f.ridge), num(f.ZM), num(f.wM), num(f.br),
                                        num(f.bZ), f.residuals_text()] for label, f in extra],
                   numeric_from=1, font_size=7, wrap_text=True,
-                  col_widths=[4.6 * cm, 1.4 * cm, 1.5 * cm, 1.7 * cm, 1.9 * cm, 1.5 * cm, TEXT_WIDTH - 12.6 * cm]),
+                  col_widths=[4.3 * cm, 1.7 * cm, 1.5 * cm, 1.7 * cm, 1.9 * cm, 1.5 * cm, TEXT_WIDTH - 12.6 * cm]),
             caption("Table 3.2.", f"The family of ideal-weight fits, tightest b_r first ({len(shown)} of {len(family)}"
                     "), each bound beside its fit's residuals; the first row is the fit of Table 3.1. The last rows: "
                     "the tightest b_r among the fits that approximate every term (first layers trained by "
@@ -565,8 +565,8 @@ def lyapunov_section(inp, store: FigureStore) -> list:
             table([["network", "relative RMS residual (–)", "max |residual| (units of the term)", "rank"]],
                   [[n, num(f.relative_rms), num(f.max_abs), str(f.rank)] for n, f in fits.items()],
                   col_widths=[2.5 * cm, 4.5 * cm, 5.5 * cm, 2 * cm]),
-            caption("Table 3.4.", "How well each network's ideal weights fit the true term over the region "
-                    "(least squares on the first layer the controller draws)."),
+            caption("Table 3.4.", "How well each network's ideal weights fit the true term over the region, for "
+                    "the fit of Table 3.1 (its first layer held, the second by ridge least squares)."),
         ]))
     nn = inp.findings.runs.get("nn")
     if nn is not None or res.signals is not None:
@@ -623,7 +623,7 @@ def theorem_section(th, ly) -> list:
             ["weights within ‖Z − Ẑ‖ ≤ (the run's largest ‖Z̃‖)", num(a.weight_radius)],
             ["b_r / b_Z̃ with the region's w_M", f"{num(a.br)} / {num(a.bZ)}"],
         ], col_widths=[TEXT_WIDTH - 5 * cm, 5 * cm], numeric_from=1),
-        caption("Table 3.5.", "w_M over the region for the fit of Table 3.1: " + a.what + "; the maximiser is in "
+        caption("Table 3.5.", "w_M over the region for the fit of Table 3.1, the " + a.what + "; the maximiser is in "
                 "the report's data (analysis.theorem.region.maximiser), so ‖w‖ can be re-evaluated there."),
     ]))
     rows = [["IPOPT starts ('r': ‖r‖ ≥ b_r / 'Z': ‖Z̃‖ ≥ b_Z̃)", f"{b.starts} ({b.starts_r} / {b.starts_Z})"],
@@ -644,7 +644,7 @@ def theorem_section(th, ly) -> list:
     out.append(KeepTogether([
         table([["(b) the counterexample search", "value"]], rows, col_widths=[TEXT_WIDTH - 5 * cm, 5 * cm],
               numeric_from=1, wrap_text=True),
-        caption("Table 3.6.", b.what + ". The state (q, q̇, t, the controller state) and the ideal weights are in the "
+        caption("Table 3.6.", "The search: " + b.what + ". The state (q, q̇, t, the controller state) and the ideal weights are in the "
                 "report's data (analysis.theorem.search), so V̇ can be re-evaluated there."),
     ]))
     rows = [["w_M over the largest ‖w‖ along the run", num(c.wM_over_largest_w)],

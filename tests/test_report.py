@@ -332,6 +332,10 @@ def test_provided_inputs_are_rendered(built, verified, tmp_path):
     assert "P1, P2, P4 hold over the region 'default'; P3 fail" in text
     assert "holds for 50.0 %" in text  # b_Z̃, from the given fraction
     assert "Figure 3.1." in text and "Figure 4.1." in text and "Figure 4.2." in text  # bounds, Bode, Kv curve
+    th = verified.theorem  # issue 20: the theorem where it can fail, with its figures
+    assert "3.5 The theorem where it can fail" in text and all(f"Table 3.{k}." in text for k in (5, 6, 7, 8))
+    assert f"Over the region ‖w‖ reaches {num(th.region.wM_region)}" in text
+    assert ("a counterexample to (55)" if th.search.counterexample else "No counterexample in") in text
     linear = verified.linear
     assert f"GM {num(linear.id_loop.margins.gain_margin_db, 2)} dB" in text
     assert f"from {num(linear.kv_limits.no_filter_at_rate)} to {num(linear.kv_limit_realtime_filter)} 1/s" in text
