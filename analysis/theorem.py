@@ -375,6 +375,17 @@ class WeightSlice:
         return np.concatenate(out)
 
 
+def adapting_weights(config, layout) -> np.ndarray:
+    """Mask (ns,) of the controller state's weights that adapt (∫e and frozen layers False)."""
+    sl = layout.slices()
+    cfg = config.controllers.nn
+    adapt = np.arange(sl["size"]) >= sl["eint"].stop
+    for idx, net in enumerate(NETWORKS):
+        adapt[sl[f"W_{net}"]] &= cfg.F[idx] > 0
+        adapt[sl[f"V_{net}"]] &= cfg.G[idx] > 0
+    return adapt
+
+
 def _state_function(slice_: WeightSlice, eint):
     """The whole controller state [∫e; weights] as an SX of the slice's variables."""
     return ca.vertcat(eint, slice_.weights)
@@ -445,6 +456,8 @@ def region_whole_error(model, scenario, config, region, ideal, context, starts: 
     rng = np.random.default_rng([seed, 36])
     nc = slice_.variables.shape[0]
     c_lo, c_hi = slice_.bounds(max(ideal.ZM, radius))
+    adapt = adapting_weights(config, layout)
+    weights = np.arange(sl["size"]) >= sl["eint"].stop
     q_s, dq_s, _ = region.sample(max(starts, 1), seed + 36)
     best = (float(w_run[k_run]), None, "run")
     converged = 0
@@ -469,10 +482,12 @@ def region_whole_error(model, scenario, config, region, ideal, context, starts: 
         converged += int(_solved(solver))
         xs = np.clip(np.array(sol["x"]).ravel(), lbx, ubx)
         state = np.array(evaluate(xs, p)).ravel()
-        # IPOPT may stop outside the ball: the weights are then pulled back onto it (still a state of the set)
-        deviation = state[sl["eint"].stop:] - Z[sl["eint"].stop:]
-        if np.linalg.norm(deviation) > radius:
-            state[sl["eint"].stop:] = Z[sl["eint"].stop:] + deviation * (radius / np.linalg.norm(deviation))
+        # IPOPT may stop outside the ball: the adapting weights are then pulled back onto it (still a state of
+        # the set; frozen layers keep their initial weights, whose distance to Z counts in full)
+        deviation = np.where(adapt, state - Z, 0.0)
+        room = math.sqrt(max(radius**2 - float(np.sum(np.where(adapt, 0.0, state - Z)[weights] ** 2)), 0.0))
+        if np.linalg.norm(deviation) > room:
+            state = np.where(adapt, Z + deviation * (room / np.linalg.norm(deviation)), state)
         value = float(np.linalg.norm(np.array(w_of_state(xs[:n], xs[n:2 * n], xs[2 * n:2 * n + m],
                                                           xs[2 * n + m:2 * n + 2 * m], state, Z))))
         if np.isfinite(value) and value > best[0]:
@@ -581,13 +596,8 @@ def counterexample_search(model, scenario, config, region, ideal, wM: float, run
     q_s, dq_s, _ = region.sample(max(starts, 1), seed + 55)
     t_lo = float(config.trajectory.ramp_time)
     t_hi = t_lo + float(config.trajectory.period)
-    adapt = ~np.isin(np.arange(sl["size"]), np.arange(sl["eint"].stop))
+    adapt = adapting_weights(config, layout)
     s_init = nn_initial_state(n, cfg, m)
-    for idx, net in enumerate(NETWORKS):
-        if cfg.F[idx] == 0:
-            adapt[sl[f"W_{net}"]] = False
-        if cfg.G[idx] == 0:
-            adapt[sl[f"V_{net}"]] = False
     # Screening: where the orientation term can pay for the slack of (55). By the proof's identity
     # V̇ = −rᵀKv r + rᵀw + κ‖r‖ tr(Z̃ᵀẐ) + rᵀg with g = Mx Λ (de/dt − ė), so at ‖r‖ = b_r along the axes
     # of the smallest Kv, V̇ > 0 needs r̂ᵀg larger than what w and Z̃ fall short of their bounds by.

@@ -222,3 +222,27 @@ def test_verify_refuses_a_start_count_below_one_in_one_line(option, capsys):
     assert main(["verify", option, "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"ospnn verify: error: {option} must be between 1 and 2147483647, got 0"]
+
+
+def test_frozen_layers_keep_their_initial_weights_in_the_search(puma):
+    """A zero adaptation gain freezes a layer at its initial weights (the only value it can take): every
+    state the search reports keeps those, and the slice's variables for them are fixed at 0."""
+    from ospnn.sim.scenario import make_scenario
+
+    config = load_config(overrides={"controllers": {"nn": {"F": [0.0, 100.0, 2000.0, 1000.0],
+                                                           "G": [5.0, 5.0, 5.0, 0.0]}}})
+    scenario = make_scenario(puma, config)
+    region = make_region("default", puma, scenario, config)
+    q, dq, _ = region.sample(100, 6)
+    ideal = lyapunov.fit_ideal_weights(puma, config, q, dq, ridge=0.1)
+    layout = nn_layout(6, config.controllers.nn)
+    s0 = nn_initial_state(6, config.controllers.nn)
+    search = theorem.counterexample_search(puma, scenario, config, region, ideal, 2000.0, s0[None], starts=4,
+                                           iterations=5, polish=1)
+    sl = layout.slices()
+    assert search.worst is not None
+    for part in ("W_M", "V_f"):
+        np.testing.assert_array_equal(np.array(search.worst.s)[sl[part]], s0[sl[part]])
+    mask = theorem.adapting_weights(config, layout)
+    assert not mask[sl["W_M"]].any() and not mask[sl["V_f"]].any() and mask[sl["W_B"]].all()
+    assert not mask[sl["eint"]].any()
