@@ -1,7 +1,7 @@
 """The ``ospnn`` command line, the only place arguments are parsed.
 
-Commands: ``model``, ``simulate``, ``bench``, ``verify``, ``report``, ``sweep``, ``study``, ``native``,
-``cache``
+Commands: ``model``, ``simulate``, ``bench``, ``verify``, ``report``, ``sweep``, ``study``, ``export``,
+``native``, ``cache``
 (``ospnn <command> --help``); also ``python -m ospnn``.
 
 Exit status: 0 on success; 1 when a run diverged or a checked property fails (a result, printed
@@ -18,8 +18,10 @@ output that cannot be written is refused at once, not after the computation.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
+import shlex
 import sys
 from pathlib import Path
 
@@ -119,8 +121,8 @@ def create_parent(path: str | Path, option: str, value: str | None = None) -> Pa
     return create_folder(Path(os.path.abspath(path)).parent, option, value if value is not None else str(path))
 
 
-def _require_six_joints(config):
-    """Refuse a robot without exactly 6 joints from its description alone (a URDF parse); return it."""
+def _require_task_joints(config):
+    """Refuse a robot with fewer joints than task rows from its description alone (a URDF parse); return it."""
     from ospnn.symbolic.description import load_description
     from ospnn.symbolic.model import require_operational_space
 
@@ -183,7 +185,7 @@ def _cmd_simulate(args) -> int:
     overrides = {"sensing": {"estimator": args.estimator}} if args.estimator not in (None, "all") else None
     config = load_config(args.config, overrides)
     out = output_folder(args.out, "--out")
-    description = _require_six_joints(config)
+    description = _require_task_joints(config)
     controllers = CONTROLLERS if args.controller == "all" else (args.controller,)
     _check_runs(config, description.nv, controllers)
     create_folder(out, "--out", args.out)
@@ -214,7 +216,7 @@ def _cmd_bench(args) -> int:
     from ospnn.sim.bench import BenchDiverged, format_bench, run_bench
 
     config = load_config(args.config)
-    _require_six_joints(config)
+    _require_task_joints(config)
     from ospnn.sim.compiled import check_structure
 
     for controller in CONTROLLERS:  # the bench times runs of its own lengths: only what every run builds
@@ -240,7 +242,7 @@ def _cmd_verify(args) -> int:
     check_starts(args.search_starts, "--search-starts")
     json_path = output_file(args.json, "--json", create_parents=False) if args.json else None
     out_dir = output_folder(args.out, "--out") if args.out else None
-    description = _require_six_joints(config)
+    description = _require_task_joints(config)
     _check_runs(config, description.nv, (), nn_state=True)
     if json_path:
         create_parent(json_path, "--json", args.json)
@@ -282,14 +284,19 @@ def _cmd_report(args) -> int:
         from ospnn.sim.comparison import StudyError
 
         raise StudyError(f"--study-size {args.study_size}: must be at least 1")
-    description = _require_six_joints(config)
+    description = _require_task_joints(config)
     _check_report_runs(config, description.nv, args.study_size)
     paths = output_paths(out)
     create_parent(out, "--out", value)
-    for kind in ("simulate", "realtime", "studies"):
+    if args.tune_budget is not None and args.tune_budget < 0:
+        from ospnn.sim.tune import TuneSpecError
+
+        raise TuneSpecError(f"--tune-budget {args.tune_budget}: must be 0 (skip the tuning) or more")
+    for kind in ("simulate", "realtime", "studies", "tune"):
         create_folder(paths[kind], f"--out {value}: the report's {kind} folder", str(paths[kind]))
     findings = collect_findings(config, simulate_dir=paths["simulate"], realtime_dir=paths["realtime"],
-                                studies_dir=paths["studies"], study_size=args.study_size)
+                                studies_dir=paths["studies"], study_size=args.study_size, tune_dir=paths["tune"],
+                                tune_budget=args.tune_budget)
     report = write_report(findings, out)
     print(f"report: {report.paths['pdf']}")
     print(f"configuration: {report.paths['config']}")
@@ -321,7 +328,7 @@ def _cmd_sweep(args) -> int:
     db_value = args.db or str(default_db(spec))
     db = output_file(db_value, "--db", create_parents=True)
     plot_dir = output_folder(args.plot, "--plot") if args.plot else None
-    _require_six_joints(spec.base)
+    _require_task_joints(spec.base)
     inspect_database(db, spec, args.resume)  # read-only: another program's file, or another spec's, refused as found
     create_parent(db, "--db", db_value)
     if plot_dir is not None:
@@ -338,6 +345,35 @@ def _cmd_sweep(args) -> int:
         paths = sweep_figures(read_sweep(result.db), plot_dir)
         print(f"figures in {plot_dir}: {len(paths)} files")
     return 0 if result.all_completed else 1
+
+
+def _cmd_tune(args) -> int:
+    from ospnn.core.config import load_config
+    from ospnn.sim.tune import load_tune_spec, read_trials, run_tune, tune_text, write_figures, write_tuned
+    from ospnn.sim.tune.driver import check_tune_arguments
+    from ospnn.sim.tune.trials import robot_key
+
+    spec = load_tune_spec(args.spec).with_budget(args.budget)
+    _check_workers(args)
+    check_tune_arguments(args.setting, args.workers)
+    config = load_config(args.config)
+    out = output_folder(args.out, "--out")
+    description = _require_task_joints(config)
+    robot = robot_key(config, description)
+    db_value = args.db or str(Path(args.out) / f"{robot}-{args.setting}.sqlite")
+    db = output_file(db_value, "--db", create_parents=True)
+    create_folder(out, "--out", args.out)
+    create_parent(db, "--db", db_value)
+    result = run_tune(spec, config, args.setting, db=db, resume=args.resume, workers=args.workers,
+                      scheduler=args.scheduler)
+    files = write_tuned(result, out, args.command_line)
+    figures = write_figures(result, read_trials(db), out)
+    print(tune_text(result))
+    print(f"{result.trials_run} trials run now, in {result.wall_s:.1f} s; trials in {db} (table trials; "
+          "ospnn.sim.tune.read_trials or pandas.read_sql)")
+    print(f"tuned scenarios: {', '.join(str(p) for p in files)}")
+    print(f"figures: {', '.join(str(p) for p in figures)}")
+    return 0 if all(t.best_trial is not None for t in result.controllers.values()) else 1
 
 
 def _cmd_study(args) -> int:
@@ -362,7 +398,7 @@ def _cmd_study(args) -> int:
         raise StudyError(f"--size {args.size}: must be at least 1")
     config = load_config(args.config)
     out = output_folder(args.out, "--out")
-    description = _require_six_joints(config)
+    description = _require_task_joints(config)
     names = (args.name,) if args.name in STUDIES else STUDIES
     if args.name in STUDIES and args.size is not None and study_spec(args.name).size is None:
         raise StudyError(f"--size {args.size}: study {args.name} has no size (it applies to "
@@ -385,8 +421,15 @@ def _cmd_study(args) -> int:
         from ospnn.analysis.verify import run_verify
         from ospnn.core.results import to_data
 
+        from ospnn.sim.tune.driver import load_tune_result
+
         verified = run_verify(config)
-        figures = claim_figures(None, results, verified.lyapunov, verified.theorem)
+        tune_dir = Path(args.tune_dir)
+        tunes = {p.stem: load_tune_result(p) for p in sorted(tune_dir.glob("*.sqlite"))} if tune_dir.is_dir() else {}
+        if not tunes:
+            print(f"note: no tuning databases in {tune_dir} (ospnn tune --out {tune_dir}): the equal-budget claims "
+                  "are undecided", file=sys.stderr)
+        figures = claim_figures(None, results, verified.lyapunov, verified.theorem, tunes)
         claims = evaluate_claims(figures)
         print(format_claims(claims))
         path = out / "claims.json"
@@ -396,6 +439,42 @@ def _cmd_study(args) -> int:
     # a run that did not complete is a result of the study (recorded, plotted), not a failure
     if incomplete:
         print(f"note: {incomplete} runs did not complete (their status is in the database)", file=sys.stderr)
+    return 0
+
+
+def _cmd_export(args) -> int:
+    from ospnn.codegen.export import ExportSpec, check_output
+    from ospnn.core.config import load_config
+    from ospnn.sim.compiled import check_structure
+    from ospnn.sim.export import check_export, export_package
+
+    config = load_config(args.config)
+    # the one-line refusals (unknown controller, estimator, ...) before anything long
+    spec = ExportSpec(args.controller, args.estimator or config.sensing.estimator, args.real, args.reference,
+                      args.name or "")
+    out = output_folder(args.out, "--out")
+    check_output(out)
+    description = _require_task_joints(config)
+    check_structure(config, spec.controller)
+    check_export(config, spec, nv=description.nv)
+    made = [p for p in (out, *Path(os.path.abspath(out)).parents) if not os.path.lexists(p)]  # deepest first
+    create_folder(out, "--out", args.out)
+    try:
+        result = export_package(config, spec, out)
+    except BaseException:
+        for folder in made:  # a failed export leaves no folder it made behind (rmdir: only empty ones)
+            with contextlib.suppress(OSError):
+                os.rmdir(folder)
+        raise
+    if result.gain_design is not None:
+        print(result.gain_design.describe())
+    check = "bit-identical" if result.check_rtol == 0 else f"within {result.check_rtol:g} of each joint's peak torque"
+    print(f"{spec.prefix}: {spec.controller} controller, {spec.estimator} estimator, {spec.real}, "
+          f"{spec.reference} reference: {len(result.files)} files in {result.folder}")
+    print(f"cd {result.folder} && make && make check   # replays {result.samples} samples of the compiled loop, "
+          f"{check}")
+    for note in result.notes:
+        print(f"note: {note}")
     return 0
 
 
@@ -481,6 +560,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"output PDF (default {DEFAULT_REPORT} in the current directory)")
     p.add_argument("--study-size", type=int, default=None, metavar="N",
                    help="draws or seeds of the studies that have them (default: the shipped sizes, 50 and 10)")
+    p.add_argument("--tune-budget", type=int, default=None, metavar="N",
+                   help="finished trials per controller of the equal-budget tuning (default 24; 0 skips it); "
+                        "it resumes from its databases beside the PDF")
     p.set_defaults(run=_cmd_report)
 
     p = sub.add_parser("verify", help="properties P1-P4, Lyapunov bounds (56-57), linear analyses")
@@ -511,6 +593,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", default=None, metavar="DIR", help="write figures of the results into this folder")
     p.set_defaults(run=_cmd_sweep)
 
+    p = sub.add_parser("tune", help="tune every controller at an equal budget (Optuna on Dask, trials in SQLite)",
+                       description="Give every controller of a tuning spec the same search: the same number of "
+                                   "finished trials, sampler, seed, batches and training runs, over gains relative "
+                                   "to the model-derived ones, torque limits on; then re-run each one's best trial "
+                                   "on the held-out cases. Writes <robot>-<setting>-<controller>.toml tuned "
+                                   "scenarios (load with --config) and figures into --out. Exit 1 when a "
+                                   "controller has no completed trial. Errors in mm, SI elsewhere.")
+    p.add_argument("spec", nargs="?", default=None,
+                   help="tuning spec (TOML) or a shipped name (default: paper, the paper's comparison)")
+    p.add_argument("--config", default=None, help="TOML configuration file or a shipped scenario name (the robot)")
+    p.add_argument("--setting", default="ideal", choices=("ideal", "realtime"),
+                   help="ideal: §4.1 (true joint states); realtime: §4.2's quantised encoders, delay and estimator")
+    p.add_argument("--budget", type=int, default=None, help="finished trials per controller (default: the spec's)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on the existing Dask cluster at this scheduler address (tcp://host:port)")
+    p.add_argument("--db", default=None, help="SQLite file of the trials (default: <out>/<robot>-<setting>.sqlite)")
+    p.add_argument("--resume", action="store_true", help="go on from the trials already in the database")
+    p.add_argument("--out", default="out/tune", help="folder of the tuned scenarios and figures (default out/tune)")
+    p.set_defaults(run=_cmd_tune)
+
     p = sub.add_parser("study", help="run a study of the comparison (payload, model error, matched gains, "
                                      "ablation, seeds, friction input, real time) or the claims table",
                        description="Run a shipped study (a sweep spec with a [study] table) on Dask, resuming "
@@ -523,11 +627,34 @@ def build_parser() -> argparse.ArgumentParser:
                                                       "(default out/studies)")
     p.add_argument("--size", type=int, default=None,
                    help="draws or seeds of the studies that have a size (model-error, seeds, friction-input)")
+    p.add_argument("--tune-dir", default="out/tune", metavar="DIR",
+                   help="claims: the equal-budget claims from the tuning databases here (ospnn tune --out; "
+                        "default out/tune), read without running")
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes of the local cluster (default: one per core)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on the existing Dask cluster at this scheduler address (tcp://host:port)")
     p.set_defaults(run=_cmd_study)
+
+    p = sub.add_parser("export", help="write a controller and its velocity estimator as a standalone C99 package",
+                       description="Write the controller (with its velocity estimator) as a self-contained C99 "
+                                   "package: the API, CasADi's generated sources of the simulation loop's own "
+                                   "Functions, the configuration's parameters, a Makefile and CMakeLists.txt, a "
+                                   "C++17 wrapper, and a replay of a compiled-loop run that `make check` compares "
+                                   "with no Python. See the README.md it writes.")
+    p.add_argument("--controller", required=True, metavar="ID", help=f"one of {', '.join(CONTROLLERS)}")
+    p.add_argument("--estimator", default=None, metavar="NAME",
+                   help=f"velocity estimator, one of {', '.join(ESTIMATORS)} (default: the configuration's)")
+    p.add_argument("--config", default=None, help="TOML configuration file or a shipped scenario name (realtime)")
+    p.add_argument("--real", default="double", metavar="TYPE", help="double (default) or float")
+    p.add_argument("--reference", default="builtin", metavar="KIND",
+                   help="builtin (the configuration's circle, from t; default) or external (the caller supplies "
+                        "the desired x, xdot, xddot each sample)")
+    p.add_argument("--name", default=None, help="package name: files and C symbols ospnn_<name>_* "
+                                                "(default <controller>_<estimator>)")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder: new, empty, or an earlier export (replaced atomically)")
+    p.set_defaults(run=_cmd_export)
 
     p = sub.add_parser("native", help="build the native component now (otherwise built on first use)")
     p.set_defaults(run=_cmd_native)
@@ -541,6 +668,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run one command; return its exit status (see the module docstring)."""
     args = build_parser().parse_args(argv)  # a usage error exits 2 here, printed by argparse
+    args.command_line = "ospnn " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
     try:
         return args.run(args)
     except OspnnError as exc:

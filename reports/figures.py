@@ -350,3 +350,21 @@ def realtime_bars_figure(rt) -> Figure:
     ax.legend(ncol=3, fontsize=6.5)
     fig.tight_layout()
     return fig
+
+
+def tuning_convergence_figure(results) -> Figure:
+    """One panel per (robot, setting) of :func:`ospnn.sim.tune.outputs.draw_convergence`."""
+    from ospnn.sim.tune.outputs import draw_convergence
+
+    n = len(results)
+    cols = min(2, n)
+    rows = math.ceil(n / cols)
+    fig = Figure(figsize=(FIGURE_WIDTH_IN, 1.9 * rows + 0.3))
+    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
+    for ax, r in zip(axes, results):
+        draw_convergence(ax, r)
+        ax.set_title(f"{r.robot}, {r.setting}", loc="left", fontsize=7.5)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    return fig

@@ -13,7 +13,10 @@ In one process and one run:
 * the pure-Python reference loop of each controller on the same scenario over a shorter
   horizon, and the ratios;
 * MuJoCo as a peer (:mod:`ospnn.sim.peers`, optional): the same URDF and the same
-  inverse-dynamics controller in Python on MuJoCo's quantities, against ospnn's ``id`` loop.
+  inverse-dynamics controller in Python on MuJoCo's quantities, against ospnn's ``id`` loop;
+* the exported step (``ospnn export``, :mod:`ospnn.sim.export`) of each controller with the
+  configuration's estimator: p50, p99 and max (µs) over 10⁶ steps of its replay, timed one by one
+  by the package's own ``example/bench``, its library's .text bytes and its context's bytes.
 """
 
 from __future__ import annotations
@@ -21,15 +24,18 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from ospnn.codegen.export import ExportSpec
 from ospnn.core import progress
 from ospnn.core.config import Config
 from ospnn.core.results import Result, to_data
 from ospnn.sim import peers
 from ospnn.sim.compiled import CompiledLoop, build_loop, run_loop
+from ospnn.sim.export import cached_package, time_steps
 from ospnn.sim.reference import reference_run
 from ospnn.sim.gains import resolve_gains
 from ospnn.sim.scenario import ScenarioError, make_scenario
 from ospnn.sim.sweep import SweepBenchmark, benchmark_sweep
+from ospnn.sim.tune.benchmark import TuneBenchmark, benchmark_tune, format_tune_benchmark
 from ospnn.symbolic.model import SymbolicModel, load_model
 from ospnn.symbolic.problem import CONTROLLERS
 
@@ -37,6 +43,8 @@ COMPILED_SECONDS = 10.0  # simulated seconds per compiled measurement
 REFERENCE_SECONDS = 0.5  # simulated seconds per Python reference measurement
 SWEEP_RUNS = 40  # runs of the sweep benchmark
 SWEEP_NN_SECONDS = 20.0  # simulated seconds per sweep run
+TUNE_TRIALS = 6  # trials per controller of the tuning benchmark
+TUNE_SECONDS = 20.0  # simulated seconds per tuning run (the shipped spec's)
 PEER_SECONDS = 4.0  # simulated seconds per MuJoCo peer measurement (the ramp and most of a revolution)
 RATIO_TARGET = 1.2
 """Target of parameterised / baked wall time per control period, every controller."""
@@ -45,6 +53,10 @@ PLANT_RATIO_TARGET = 1.5
 ROUNDS_PER_REPEAT = 5
 """Interleaved rounds (A B, A B, ...) of the parameterised and baked loops per repeat: on a
 shared machine the best of 3 rounds still moves a ratio by 0.2-0.4; the best of 15 by a few %."""
+EXPORT_STEPS = 1_000_000
+"""Steps of each exported controller's replay (the samples of its package, in a loop)."""
+EXPORT_P99_TARGET_US = 15.0
+"""Target of the NN's exported step, p99 (µs): a hundredth of the 1 ms period."""
 CHANGES = ("gain", "trajectory", "seed", "payload")
 """The values :attr:`BenchFigures.compiles_after_change` changes, one at a time."""
 
@@ -150,6 +162,49 @@ class MujocoPeerBench(Result):
 
 
 @dataclass(frozen=True)
+class ExportStepBench(Result):
+    """One controller's exported step (``ospnn export``), timed by its package's ``example/bench``."""
+
+    p50_us: float
+    """Median wall time of one step (µs), each step timed alone (clock_gettime)."""
+    p99_us: float
+    """99th percentile (µs)."""
+    max_us: float
+    """Longest step (µs): includes the machine's interruptions."""
+    text_bytes: int
+    """Bytes of the .text sections of the package's static library."""
+    context_bytes: int
+    """sizeof the context struct (bytes): the controller's state and work arrays (the step's own stack
+    frame aside: fixed, about 1.3 kB for nn at -O2 on x86-64 by gcc -fstack-usage)."""
+
+
+@dataclass(frozen=True)
+class ExportBench(Result):
+    """The exported step of every controller with the configuration's estimator, double, builtin reference."""
+
+    estimator: str
+    steps: int
+    """Steps timed per controller (the replay's samples in a loop, the context reset at each wrap)."""
+    p99_target_us: float
+    """Target of the NN's p99 (µs): :data:`EXPORT_P99_TARGET_US`."""
+    controllers: Mapping[str, ExportStepBench]
+
+
+def export_bench(config: Config, steps: int = EXPORT_STEPS) -> ExportBench:
+    """Build (or find in the cache) each controller's package and time its step over ``steps`` replay steps."""
+    figures = {}
+    for c in CONTROLLERS:
+        spec = ExportSpec(c, config.sensing.estimator)
+        built = cached_package(config, spec)
+        with progress.step(f"benchmarking the exported step of {c}: {steps} steps of its replay"):
+            t = time_steps(built, steps)
+        if t.errors:
+            raise BenchDiverged(f"benchmark replay of the exported {c} returned an error status in {t.errors} steps")
+        figures[c] = ExportStepBench(t.p50_us, t.p99_us, t.max_us, t.text_bytes, t.context_bytes)
+    return ExportBench(config.sensing.estimator, steps, EXPORT_P99_TARGET_US, figures)
+
+
+@dataclass(frozen=True)
 class BenchFigures(Result):
     """The figures of ``ospnn bench`` (``ospnn bench --json`` prints :meth:`to_dict`)."""
 
@@ -184,6 +239,10 @@ class BenchFigures(Result):
     """``{"mujoco": ...}``: measured, or why not."""
     sweep: SweepBenchmark
     """One 40-run sweep (:func:`ospnn.sim.sweep.benchmark_sweep`) on 1 worker and on one per core."""
+    tune: TuneBenchmark
+    """One small equal-budget tuning (:func:`ospnn.sim.tune.benchmark.benchmark_tune`) on 1 worker and on one per core."""
+    export: ExportBench
+    """The exported step of each controller (``ospnn export``)."""
 
     def missed_targets(self) -> list[str]:
         """The ratios above their targets, each as ``"<what> <ratio> > <target>"`` (empty: all met)."""
@@ -191,6 +250,9 @@ class BenchFigures(Result):
                for c, m in self.parameterised.items() if m.ratio_to_baked > RATIO_TARGET]
         if self.plant_rk4_ratio_to_baked > PLANT_RATIO_TARGET:
             out.append(f"plant RK4 step {self.plant_rk4_ratio_to_baked:.2f} > {PLANT_RATIO_TARGET:g}")
+        nn = self.export.controllers.get("nn")
+        if nn is not None and nn.p99_us > self.export.p99_target_us:
+            out.append(f"exported nn step p99 {nn.p99_us:.2f} µs > {self.export.p99_target_us:g} µs")
         return out
 
 
@@ -263,15 +325,20 @@ def _peer(model: SymbolicModel, scenario, config: Config, seconds: float, repeat
 def run_bench(config: Config, compiled_seconds: float = COMPILED_SECONDS,
               reference_seconds: float = REFERENCE_SECONDS, repeats: int = 3, *,
               peer_seconds: float = PEER_SECONDS, sweep_runs: int = SWEEP_RUNS,
-              sweep_nn_seconds: float = SWEEP_NN_SECONDS) -> BenchFigures:
+              sweep_nn_seconds: float = SWEEP_NN_SECONDS, tune_trials: int = TUNE_TRIALS,
+              tune_seconds: float = TUNE_SECONDS, export_steps: int = EXPORT_STEPS) -> BenchFigures:
     """Measure and return the figures.
 
     Each compiled loop runs ``compiled_seconds`` (simulated) per round, best of
     ``ROUNDS_PER_REPEAT * repeats`` rounds interleaved with its baked twin; each Python
     reference runs once over ``reference_seconds``; the MuJoCo peer ``peer_seconds``, best of
     ``repeats``; the sweep ``sweep_runs`` NN runs of ``sweep_nn_seconds`` each, on 1 worker and
-    on one per core (two local Dask clusters, started by the benchmark).
+    on one per core (two local Dask clusters, started by the benchmark); each exported controller's
+    step ``export_steps`` times.
     """
+    # the packages are the user's configuration's (its log decimation, its digest); the export
+    # resolves their gains as every run does
+    exported_config = config
     # logging every step would measure logging, so log sparsely
     config = config.updated({"simulation": {"log_decimation": 1000}})
     # the free arm swings through its joint limits; the plant measurement must not stop there
@@ -326,12 +393,15 @@ def run_bench(config: Config, compiled_seconds: float = COMPILED_SECONDS,
     peer = _peer(model, scenario, config, peer_seconds, repeats, per_controller["id"].compiled_us_per_step)
     with progress.step(f"benchmarking a {sweep_runs}-run sweep on 1 worker and on one per core"):
         sweep = benchmark_sweep(config, runs=sweep_runs, nn_duration=sweep_nn_seconds)
+    with progress.step(f"benchmarking a tuning of {tune_trials} trials per controller on 1 worker and on one per core"):
+        tune = benchmark_tune(config, trials_per_controller=tune_trials, duration=tune_seconds)
+    exported = export_bench(exported_config, export_steps)
     return BenchFigures(control_rate_hz=rate, substeps=substeps,
                         compiled_seconds_simulated=compiled_seconds, compiled_rounds=ROUNDS_PER_REPEAT * repeats,
                         reference_seconds_simulated=reference_seconds, controllers=per_controller, plant_rk4_step_us=plant_us, plant_rk4_step_us_baked=plant_us_b,
                         plant_rk4_ratio_to_baked=plant_us / plant_us_b, parameterised=parameterised,
                         instructions=_instructions(model, loops), compiles_after_change=compiles, changes=changes,
-                        peers={"mujoco": peer}, sweep=sweep)
+                        peers={"mujoco": peer}, sweep=sweep, tune=tune, export=exported)
 
 
 def format_bench(b: BenchFigures) -> str:
@@ -373,4 +443,11 @@ def format_bench(b: BenchFigures) -> str:
     lines += ["", f"sweep of {s.runs} runs on Dask: 1 worker {s.serial_s:.2f} s, {s.workers} workers "
                   f"{s.parallel_s:.2f} s, speed-up {s.speedup:.2f} (target ≥ 1.7 on 2 cores), "
                   f"overhead {s.overhead_ms_per_run:.1f} ms per run"]
+    lines += [format_tune_benchmark(b.tune)]
+    x = b.export
+    lines += ["", f"exported step (ospnn export, {x.estimator} estimator, double), {x.steps} steps of its replay, "
+                  f"each timed; target nn p99 ≤ {x.p99_target_us:g} µs",
+              f"{'controller':<12}{'p50 µs':>9}{'p99 µs':>9}{'max µs':>9}{'.text B':>10}{'context B':>11}"]
+    for c, m in x.controllers.items():
+        lines.append(f"{c:<12}{m.p50_us:>9.2f}{m.p99_us:>9.2f}{m.max_us:>9.1f}{m.text_bytes:>10}{m.context_bytes:>11}")
     return "\n".join(lines)

@@ -16,7 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ospnn.analysis.claims import CLAIMS, claim_figures, evaluate_claims, format_claims
+from ospnn.analysis.claims import CLAIMS, TUNED_CASES, claim_figures, evaluate_claims, format_claims
 from ospnn.cli import main
 from ospnn.codegen.controllers import controller_function, controller_initial_state, controller_values
 from ospnn.codegen.estimators import estimator_function
@@ -318,7 +318,7 @@ def _figures(tiny_studies):
 
 def test_claims_cover_every_input_and_serialise(tiny_studies):
     claims = evaluate_claims(_figures(tiny_studies))
-    assert len(claims) == len(CLAIMS) and len({c.id for c in claims}) == len(claims)
+    assert len(claims) == len(CLAIMS) + 2 * len(TUNED_CASES) and len({c.id for c in claims}) == len(claims)
     for c in claims:
         d = c.to_dict()
         assert set(d) == {"id", "claim", "source", "criterion", "value", "holds", "figures"}
@@ -355,6 +355,11 @@ def _base_figures():
                 "theorem.largest_Vdot_without_orientation": -1.0, "theorem.wM_over_largest_w": 1.0,
                 "theorem.br_over_largest_r": 5.0, "theorem.bZ_over_largest_Z_tilde": 2.5,
                 "learning.max_weight_norm": 30.0, "learning.weight_growth_last_tenth": 0.0, "lyapunov.ZM": 25.0})
+    for robot, setting in TUNED_CASES:  # each controller's best of 24 trials (mm)
+        prefix = f"tuned.{robot}.{setting}"
+        fig[f"{prefix}.budget"] = 24.0
+        for c, worst in (("id", 1.0), ("pdg", 6.0), ("nn", 1.5)):
+            fig.update({f"{prefix}.{c}.worst": worst, f"{prefix}.{c}.completed": 1.0})
     return fig
 
 
@@ -375,6 +380,8 @@ FLIPS = {  # claim id: (figure, a value that flips its verdict)
     "lyapunov-vdot-assumptions": ("theorem.counterexamples", 3.0),
     "lyapunov-tightness": ("theorem.br_over_largest_r", 0.5),
     "weights-bounded": ("learning.weight_growth_last_tenth", 0.2),
+    **{f"nn-near-id-tuned-{r}-{s}": (f"tuned.{r}.{s}.id.worst", 0.5) for r, s in TUNED_CASES},
+    **{f"pdg-worse-tuned-{r}-{s}": (f"tuned.{r}.{s}.pdg.worst", 3.0) for r, s in TUNED_CASES},
 }
 
 
@@ -425,7 +432,7 @@ def test_every_claim_is_decided_from_real_rows(tiny_studies, default_verificatio
     """The shipped studies' real rows (tiny size) and the default verification feed the claims: every
     claim is decided, and each figure it uses came from completed rows, or the claim says what diverged."""
     figures = claim_figures(None, tiny_studies[1], default_verification.lyapunov, default_verification.theorem)
-    for claim in evaluate_claims(figures):
+    for claim in evaluate_claims(figures)[:len(CLAIMS)]:  # the equal-budget ones: tests/test_tune.py
         assert isinstance(claim.holds, bool), (claim.id, claim.value)
         for key, value in claim.figures.items():
             if key.endswith(".completed") and value != 1.0:
