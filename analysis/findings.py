@@ -202,7 +202,8 @@ def collect_findings(config: Config | None = None, *, simulate_dir: Path | None 
                                lambda: compute_claims(tracking_summary,
                                                       {} if isinstance(studies, Unavailable) else studies,
                                                       None if isinstance(analysis, Unavailable) else analysis.lyapunov,
-                                                      {} if isinstance(tuning, Unavailable) else tuning),
+                                                      None if isinstance(analysis, Unavailable) else analysis.theorem,
+                                                      tunes={} if isinstance(tuning, Unavailable) else tuning),
                                timings)
     if bench is None:
         seconds = bench_seconds or (COMPILED_SECONDS, REFERENCE_SECONDS)

@@ -48,7 +48,7 @@ from ospnn.core.config import ESTIMATORS
 from ospnn.core.errors import OspnnError, WriteError
 from ospnn.core.files import make_folder, os_reason, write_atomic
 from ospnn.symbolic.model import SymbolicModel
-from ospnn.symbolic.problem import CONTROLLERS, DIAGNOSTICS, N_DIAG
+from ospnn.symbolic.problem import CONTROLLERS, DIAGNOSTICS
 
 REALS = ("double", "float")
 """The package's real type (``--real``)."""
@@ -440,7 +440,7 @@ def package_files(model: SymbolicModel, structure: LoopStructure, spec: ExportSp
     P, U = spec.prefix, spec.prefix.upper()
     slices = layout.slices()
     subs = {
-        "P": P, "U": U, "real": spec.real, "n": n, "m": m, "nd": N_DIAG, "ns": ns, "nse": nse, "n_ref": n_ref,
+        "P": P, "U": U, "real": spec.real, "n": n, "m": m, "nd": functions.ctrl.function.numel_out(2), "ns": ns, "nse": nse, "n_ref": n_ref,
         "n_params": layout.size, "n_entries": len(layout.entries),
         "sz_arg": sizes.arg, "sz_res": sizes.res, "sz_iw": sizes.iw, "sz_w": sizes.w,
         "period": _number(values.period), "rate": f"{1 / values.period:g}",
@@ -649,7 +649,7 @@ typedef long long int ${P}_int;   /* CasADi's casadi_int (integer work array) */
 
 #define ${U}_N $n                  /* joints */
 #define ${U}_M $m                  /* task rows: 6 (pose) or 3 (position) */
-#define ${U}_N_DIAG $nd             /* diagnostics: |W| of the M, B, g, f networks, |V| of the same, |r| */
+#define ${U}_N_DIAG $nd             /* diagnostics: |W| of the M, B, g, f networks, |V| of the same, |r|; nn: its hidden layers */
 #define ${U}_NS $ns                /* controller state numbers (integral, NN weights) */
 #define ${U}_NSE $nse               /* estimator state numbers */
 #define ${U}_N_REF $n_ref              /* numbers of the external reference (0: builtin circle) */
@@ -698,7 +698,7 @@ $ref_fields} ${P}_in;
 typedef struct {
   ${P}_real tau[${U}_N];        /* joint torque command (N m); on an error status the last safe one */
   ${P}_real e[6];              /* pose error xd - x at the estimated pose: position (m), orientation (rad) */
-  ${P}_real diag[${U}_N_DIAG];   /* |W| M, B, g, f; |V| M, B, g, f; |r| (zeros for id and pdg) */
+  ${P}_real diag[${U}_N_DIAG];   /* |W| M, B, g, f; |V| M, B, g, f; |r| (zeros for id and pdg); nn: sigma of each network */
   ${P}_real q_hat[${U}_N];      /* position the controller saw (rad) */
   ${P}_real dq_hat[${U}_N];     /* velocity the controller saw (rad/s) */
   int joint;                  /* the offending joint for BAD_INPUT and TORQUE, else -1 */
@@ -1499,7 +1499,8 @@ number is SI: positions rad, velocities rad/s, torques N m, time s, end-effector
 now; applying it is the caller's: ospnn's simulation applies it after `sensing.delay_samples` periods,
 saturated at `simulation.torque_limit`, and the model observer must then be given the torque really
 applied (`in.tau_applied`). `out` also holds the pose error `e` (6: m, rad) at the estimated pose, the
-diagnostics `diag` ({', '.join(DIAGNOSTICS)}; zeros for id and pdg), `q_hat` and `dq_hat`.
+diagnostics `diag` ({', '.join(DIAGNOSTICS)}; zeros for id and pdg; for nn then each network's hidden layer
+σ̂ = σ(V̂ᵀz), {U}_N_DIAG numbers in all), `q_hat` and `dq_hat`.
 
 ## API
 

@@ -586,7 +586,7 @@ def test_a_sweep_whose_disk_fills_keeps_its_rows_and_says_how_to_resume(tmp_path
                                         "1e+15 control steps of simulation.substeps = 2 plant steps each, more than "
                                         "the limit of 1e+10 plant steps"),
     ("[trajectory]\nnn_duration = 4e6\n[simulation]\nlog_decimation = 1\n",
-     "trajectory.nn_duration = 4e+06 s logs 4000000001 rows of 46 numbers"),
+     "trajectory.nn_duration = 4e+06 s logs 4000000001 rows of 86 numbers"),  # 46, and σ̂ of 4 x 10 nodes
     ("[trajectory]\nduration = 0.0004\n", "trajectory.duration = 0.0004 s is shorter than one control period "
                                           "(0.001 s at simulation.control_rate = 1000 Hz): the run would simulate nothing"),
     ("[trajectory]\nduration = 0.005\n", "trajectory.duration = 0.005 s is 5 control steps, fewer than "

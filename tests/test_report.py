@@ -270,7 +270,9 @@ def test_missing_inputs_are_stated_in_one_line(built):
         section = " ".join(_section(text, start, end).split())
         assert section == reason
     realtime = " ".join(_section(text, BODY[6], BODY[7]).split())
-    assert realtime == "Not available: real-time emulation was not requested for this report"
+    reason = "Not available: real-time emulation was not requested for this report"
+    # a figure stamped on the same page extracts after the page's text: no further sentence of the section
+    assert realtime.startswith(reason) and not re.search(r"[a-z]\. [A-Z]", realtime[len(reason):]), realtime
     # a study left out of the inputs: its subsection is the heading and one line
     k = STUDIES.index("seeds") + 1
     seeds = _section(text, f"6.{k} seeds", f"6.{k + 1} Study {STUDIES[k]}" if k < len(STUDIES) and
@@ -361,6 +363,10 @@ def test_provided_inputs_are_rendered(built, verified, tmp_path):
     assert "P1, P2, P4 hold over the region 'default'; P3 fail" in text
     assert "holds for 50.0 %" in text  # b_Z̃, from the given fraction
     assert "Figure 3.1." in text and "Figure 4.1." in text and "Figure 4.2." in text  # bounds, Bode, Kv curve
+    th = verified.theorem  # issue 20: the theorem where it can fail, with its figures
+    assert "3.5 The theorem where it can fail" in text and all(f"Table 3.{k}." in text for k in (5, 6, 7, 8))
+    assert f"Over the region ‖w‖ reaches {num(th.region.wM_region)}" in text
+    assert ("a counterexample to (55)" if th.search.counterexample else "No counterexample in") in text
     linear = verified.linear
     assert f"GM {num(linear.id_loop.margins.gain_margin_db, 2)} dB" in text
     assert f"from {num(linear.kv_limits.no_filter_at_rate)} to {num(linear.kv_limit_realtime_filter)} 1/s" in text
