@@ -335,6 +335,9 @@ class WeightSlice:
 
     @classmethod
     def build(cls, layout, Z: np.ndarray, frozen: set[str]) -> WeightSlice:
+        """The slice for the NN layout ``layout`` (:class:`~ospnn.symbolic.problem.NNLayout`) and the
+        ideal weights ``Z`` (ns,); ``frozen`` names the layers (``"W_M"``, ``"V_f"``, ...) whose
+        adaptation gain is 0."""
         variables, parameters, blocks, fixed, kinds = [], [], [], [], []
         for idx, net in enumerate(NETWORKS):
             k, l, m_out = layout.hidden[idx], layout.inputs[idx], layout.outputs[idx]

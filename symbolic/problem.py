@@ -28,6 +28,8 @@ DIAGNOSTICS = (*(f"W_{net}" for net in NETWORKS), *(f"V_{net}" for net in NETWOR
 model-based controllers. The NN controller's ``diag`` goes on with its hidden layers
 (:func:`hidden_layer_columns`)."""
 N_DIAG = len(DIAGNOSTICS)
+"""The number of named diagnostics (9): the whole ``diag`` of the model-based controllers, the
+first part of the NN controller's (:func:`diag_width`)."""
 
 
 def diag_index(name: str) -> int:
