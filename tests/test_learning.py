@@ -34,7 +34,8 @@ def test_pe_level_is_the_analytic_gram_eigenvalue(seed, k, rank):
     when r < k (a regressor built to be rank-deficient) and positive when A has full row rank."""
     rng = np.random.default_rng(seed)
     rank = min(rank, 5)
-    A = rng.normal(size=(k, rank))
+    U, _, Vt = np.linalg.svd(rng.normal(size=(k, rank)), full_matrices=False)
+    A = U @ np.diag(rng.uniform(0.5, 2.0, size=min(k, rank))) @ Vt  # singular values in [0.5, 2]
     t = np.arange(0, 6.0, 1e-2)
     phi = _harmonics(t, 2 * np.pi / PERIOD)[:, :rank] @ A.T
     starts, level = excitation_levels(t, phi, window_s=1.0)
@@ -44,8 +45,8 @@ def test_pe_level_is_the_analytic_gram_eigenvalue(seed, k, rank):
     np.testing.assert_allclose(level, expected, rtol=0, atol=1e-12 * scale)
     if rank < k:
         assert np.max(np.abs(level)) <= 1e-12 * scale
-    else:
-        assert level.min() > 1e-6 * scale
+    else:  # full row rank: at least σ_min² x the smallest mean square of the harmonics, 0.25 x 0.5
+        assert level.min() >= 0.125 - 1e-12 * scale
 
 
 def test_pe_level_drops_where_the_excitation_stops():

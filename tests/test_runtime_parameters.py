@@ -17,7 +17,6 @@ import pytest
 from ospnn.codegen.controllers import controller_layout, observe_layout, plant_layout
 from ospnn.codegen.estimators import estimator_layout
 from ospnn.codegen.layout import Entry, LoopStructure, ParameterLayout
-from ospnn.core.cache import cache_root
 from ospnn.core.config import Config, config_from_dict, load_config
 from ospnn.sim.compiled import build_counts, build_loop, clear_loop_memo, loop_functions, loop_parameters, run_loop
 from ospnn.sim.reference import reference_run
@@ -35,10 +34,6 @@ def setup():
     cfg = Config()
     model = load_model(config=cfg)
     return model, make_scenario(model, cfg), cfg
-
-
-def _folders() -> set:
-    return {p.name for p in (cache_root() / "codegen").iterdir()} if (cache_root() / "codegen").is_dir() else set()
 
 
 def _close(a, b, rel: float) -> bool:
@@ -80,7 +75,7 @@ def _changed_runs(model, base_cfg, controller, changes):
     base run and the changed runs (0.05 s each)."""
     scenario = make_scenario(model, base_cfg)
     base = build_loop(model, scenario, base_cfg, controller)
-    folders, counts = _folders(), build_counts()
+    counts = build_counts()  # this process's: another test process may compile into the shared cache meanwhile
     runs = {"base": run_loop(base, model, base_cfg, scenario.q0, scenario.dq0, 0.05)}
     for label, change in changes.items():
         cfg = base_cfg.updated(change)
@@ -89,7 +84,6 @@ def _changed_runs(model, base_cfg, controller, changes):
         assert loop.built.folder == base.built.folder, label
         runs[label] = run_loop(loop, model, cfg, sc.q0, sc.dq0, 0.05)
     after = build_counts()
-    assert _folders() == folders
     assert (after.described, after.compiled) == (counts.described, counts.compiled)
     assert after.reused == counts.reused + len(changes)
     # a new process: nothing in memory, the structure's folder serves every value
@@ -97,7 +91,7 @@ def _changed_runs(model, base_cfg, controller, changes):
     again = build_loop(model, make_scenario(model, base_cfg.updated(changes[next(iter(changes))])),
                        base_cfg.updated(changes[next(iter(changes))]), controller)
     assert again.built.compiled is False and again.built.folder == base.built.folder
-    assert _folders() == folders and build_counts().compiled == counts.compiled
+    assert build_counts().compiled == counts.compiled
     return runs
 
 

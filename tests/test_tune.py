@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 
 from ospnn.cli import main
-from ospnn.core.cache import cache_root
 from ospnn.core.config import Config, load_config
 from ospnn.sim.sweep import dask_client
 from ospnn.sim.sweep.worker import RunOutcome, run_task
@@ -113,14 +112,22 @@ def test_every_controller_gets_the_same_budget_seeds_and_runs(client, tmp_path):
     assert len(frame) == 8 and set(frame["state"]) <= {"complete", "fail"}
 
 
+def _worker_builds(client) -> dict:
+    """Loops each worker process described and compiled (its own counters: a test process beside
+    this one may compile into the shared cache meanwhile)."""
+    from ospnn.sim.compiled import build_counts
+
+    return {w: (c.described, c.compiled) for w, c in client.run(build_counts).items()}
+
+
 def test_a_trial_compiles_nothing(client, tmp_path):
-    """After a first tuning has the loops, more trials at other gains add no build folder."""
+    """After a first tuning has the loops, more trials at other gains describe and compile no loop."""
     db = tmp_path / "c.sqlite"
     run_tune(tiny(budget=2), Config(), db=db, client=client, show_progress=False)
-    folders = sorted(p.name for p in (cache_root() / "codegen").iterdir())
+    before = _worker_builds(client)
     result = run_tune(tiny(budget=4), Config(), db=db, client=client, resume=True, show_progress=False)
     assert result.trials_run == 4
-    assert sorted(p.name for p in (cache_root() / "codegen").iterdir()) == folders
+    assert _worker_builds(client) == before
 
 
 def test_a_killed_worker_is_survived(client, tmp_path):
