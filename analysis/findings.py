@@ -29,7 +29,7 @@ from ospnn.analysis.verify import VerifyResult, run_verify
 from ospnn.core import progress
 from ospnn.core.config import SHIPPED_ROBOT_NAMES, Config, load_config, with_scenario
 from ospnn.core.results import Unavailable
-from ospnn.sim.bench import (COMPILED_SECONDS, REFERENCE_SECONDS, SWEEP_NN_SECONDS, SWEEP_RUNS, BenchFigures,
+from ospnn.sim.bench import (COMPILED_SECONDS, REFERENCE_SECONDS, SWEEP_NN_SECONDS, BenchFigures,
                              run_bench)
 from ospnn.sim.comparison import StudyResult, run_studies
 from ospnn.sim.compiled import RunResult
@@ -48,6 +48,8 @@ REPORT_EXPORT_STEPS = 200_000
 """Replay steps of each exported controller in the report's benchmark (``ospnn bench``: 10⁶)."""
 REPORT_TUNE_BENCH = (3, 20.0)
 """(trials per controller, seconds per run) of the report's tuning benchmark (``ospnn bench``: 6, 20 s)."""
+REPORT_SWEEP_BENCH = (20, SWEEP_NN_SECONDS)
+"""(runs, simulated seconds per run) of the report's sweep benchmark (``ospnn bench``: 40 runs of 20 s)."""
 T = TypeVar("T")
 
 
@@ -128,11 +130,11 @@ def collect_findings(config: Config | None = None, *, simulate_dir: Path | None 
     bench_seconds : (float, float), optional
         (compiled, Python reference) simulated seconds of the benchmark (default
         :mod:`ospnn.sim.bench`'s); ``bench_repeats`` its repeats; ``bench_sweep`` the runs and
-        simulated seconds per run of its sweep (default 40 runs of 20 s); ``bench_export_steps``
+        simulated seconds per run of its sweep (default :data:`REPORT_SWEEP_BENCH`); ``bench_export_steps``
         the steps of each exported controller's replay, ``bench_tune`` the trials per controller
         and seconds per run of its tuning (the report's are smaller than ``ospnn bench``'s, so that
         a report whose studies and tuning resume stays under two minutes: see
-        :data:`REPORT_EXPORT_STEPS`, :data:`REPORT_TUNE_BENCH`).
+        :data:`REPORT_SWEEP_BENCH`, :data:`REPORT_EXPORT_STEPS`, :data:`REPORT_TUNE_BENCH`).
     bench, tracking : optional
         Results to reuse instead of running: :func:`~ospnn.sim.bench.run_bench`'s figures,
         :func:`~ospnn.sim.tracking.run_tracking`'s (summary, runs).
@@ -207,7 +209,7 @@ def collect_findings(config: Config | None = None, *, simulate_dir: Path | None 
                                timings)
     if bench is None:
         seconds = bench_seconds or (COMPILED_SECONDS, REFERENCE_SECONDS)
-        sweep = bench_sweep or (SWEEP_RUNS, SWEEP_NN_SECONDS)
+        sweep = bench_sweep or REPORT_SWEEP_BENCH
         bench = timed("benchmark", lambda: run_bench(config, seconds[0], seconds[1], bench_repeats,
                                                      sweep_runs=sweep[0], sweep_nn_seconds=sweep[1],
                                                      export_steps=bench_export_steps, tune_trials=bench_tune[0],

@@ -130,6 +130,22 @@ def test_a_trial_compiles_nothing(client, tmp_path):
     assert _worker_builds(client) == before
 
 
+def test_a_finished_tuning_resumes_without_checking_its_cases_again(client, tmp_path, monkeypatch):
+    """The reachability of the cases is checked while trials remain; a finished tuning resumed
+    (the report's second run) runs nothing and checks nothing, with the same result."""
+    import ospnn.sim.tune.driver as driver
+
+    db = tmp_path / "f.sqlite"
+    first = run_tune(tiny(budget=2), Config(), db=db, client=client, show_progress=False)
+    checked = []
+    monkeypatch.setattr(driver, "check_cases", lambda *a: checked.append(a))
+    again = run_tune(tiny(budget=2), Config(), db=db, client=client, resume=True, show_progress=False)
+    assert checked == [] and again.trials_run == 0
+    assert {c: t.best_mm for c, t in again.controllers.items()} == {c: t.best_mm for c, t in first.controllers.items()}
+    run_tune(tiny(budget=3), Config(), db=db, client=client, resume=True, show_progress=False)
+    assert len(checked) == 1  # a larger budget: trials to run, the cases checked first
+
+
 def test_a_killed_worker_is_survived(client, tmp_path):
     marker = tmp_path / "killed"
 

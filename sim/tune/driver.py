@@ -209,8 +209,9 @@ def run_tune(spec: TuneSpec, config: Config, setting: str = "ideal", *, db: str 
     model = load_model(config=config)
     base = tuning_base(spec, config, setting, model)
     check_space(spec, base)
-    check_cases(spec, base, model)
     robot = robot_key(config, model.description)
+    if not (resume and _finished(spec, db, robot, setting)):  # a finished tuning runs nothing: nothing to check
+        check_cases(spec, base, model)
     database = TuneDatabase(db, spec, resume=resume)
     try:
         with contextlib.ExitStack() as stack:
@@ -225,6 +226,26 @@ def run_tune(spec: TuneSpec, config: Config, setting: str = "ideal", *, db: str 
     finally:
         database.close()
     return _result(spec, base, robot, setting, held, Path(db), ran, time.perf_counter() - t0)
+
+
+def _finished(spec: TuneSpec, db: str | Path, robot: str, setting: str) -> bool:
+    """Whether ``db`` already holds every controller's budget of finished trials and its best
+    trial's held-out runs (a resume would run nothing)."""
+    if not Path(db).is_file():
+        return False
+    database = TuneDatabase(db, spec, resume=True)
+    try:
+        for c in spec.controllers:
+            study = study_name(robot, setting, c)
+            finished = _counted(database.trials(study), spec.budget)[0]
+            if len(finished) < spec.budget:
+                return False
+            best = _best(finished)
+            if best is not None and not {h.label for h in spec.held_out} <= set(database.held_out(study, best.number)):
+                return False
+        return True
+    finally:
+        database.close()
 
 
 def _counted(rows, budget: int):
