@@ -15,7 +15,11 @@ from ospnn.reports.pdf import num
 from ospnn.sim.metrics import AXES, AxisErrors, RunMetrics
 from ospnn.symbolic.problem import CONTROLLER_NAMES
 
-TOPICS = ("Tracking in simulation (§4.1)", "Real time (§4.2)", "Theory (§3)", "Studies", "Computation")
+TOPICS = ("Tracking in simulation (§4.1)", "Real time (§4.2)", "Theory (§3)", "Studies", "At equal tuning budget",
+          "Computation")
+TUNED_CLAIMS = {"nn-near-id-tuned": "“the NN tracks within 2× of inverse dynamics”",
+                "pdg-worse-tuned": "“PD + gravity is several times worse than the NN”"}
+"""The equal-budget claims (``<prefix>-<robot>-<setting>``, one per tuned pair), said in one sentence each."""
 
 
 def _name(c: str) -> str:
@@ -34,6 +38,8 @@ def _worst(m: RunMetrics, whole: bool = False) -> tuple[float, str]:
 
 def _topic(claim) -> str:
     """Which paragraph a claim belongs to, by its source."""
+    if any(claim.id.startswith(prefix + "-") for prefix in TUNED_CLAIMS):
+        return TOPICS[4]
     src = claim.source.lower()
     if "4.2" in src or "table 2" in src:
         return TOPICS[1]
@@ -42,7 +48,7 @@ def _topic(claim) -> str:
     if "§3" in src or "(5" in src or "lyapunov" in src or "property" in src:
         return TOPICS[2]
     if "bench" in claim.id or "speed" in claim.id:
-        return TOPICS[4]
+        return TOPICS[5]
     return TOPICS[3]
 
 
@@ -146,7 +152,7 @@ def discussion(inp) -> list[tuple[str, list[str]]]:
         rtf = {c: m.compiled_real_time_factor for c, m in b.controllers.items()}
         slow = min(rtf, key=rtf.get)
         sp = [m.speedup for m in b.controllers.values()]
-        para[TOPICS[4]].append(f"The compiled loops are {_n(min(sp))}–{_n(max(sp))}× faster than the Python "
+        para[TOPICS[5]].append(f"The compiled loops are {_n(min(sp))}–{_n(max(sp))}× faster than the Python "
                                f"reference; the slowest, {_name(slow)}, still runs {_n(rtf[slow])}× faster than "
                                "real time.")
     claims = inp.findings.claims
@@ -157,8 +163,25 @@ def discussion(inp) -> list[tuple[str, list[str]]]:
         for c in claims or ():
             by_topic.setdefault(_topic(c), []).append(c)
         for topic, group in by_topic.items():
-            para[topic].append(verdict_sentence(group))
+            para[topic] += tuned_sentences(group) if topic == TOPICS[4] else [verdict_sentence(group)]
     return [(t, s) for t, s in para.items() if s]
+
+
+def tuned_sentences(claims) -> list[str]:
+    """One sentence per kind of equal-budget claim: where it holds and where not, with its ratio
+    (NN / inverse dynamics, PD + gravity / NN) per tuned robot and setting."""
+    out = []
+    for prefix, text in TUNED_CLAIMS.items():
+        mine = [c for c in claims if c.id.startswith(prefix + "-")]
+        parts = []
+        for verdict, word in ((True, "holds on"), (False, "does not hold on"), (None, "cannot be decided on")):
+            cases = [c.id[len(prefix) + 1:].replace("-", " ", 1) + ("" if verdict is None else f" ({c.value.split(' (')[0]})")
+                     for c in mine if c.holds is verdict]
+            if cases:
+                parts.append(f"{word} {', '.join(cases)}")
+        if parts:
+            out.append(f"With every controller tuned at the same budget, {text} " + "; ".join(parts) + ".")
+    return out
 
 
 def verdict_sentence(claims) -> str:

@@ -531,3 +531,27 @@ def test_realtime_table_notes_runs_that_stopped(built, tmp_path):
     assert "† PD + gravity with kalman diverged: torque blow-up (no error figures)." in text
     # its row of Table 7.1 says so in every error column: a stopped run's figures are not results
     assert "kalman PD + gravity " + "diverged † " * 7 + "t = 1.250 s" in text
+
+
+def test_the_equal_budget_claims_are_one_sentence_per_kind():
+    """The discussion's equal-budget paragraph: per kind of claim, the tuned pairs where it holds and
+    where not, each with its ratio, computed from the claims (two robots tuned, two pairs not)."""
+    from ospnn.analysis.claims import evaluate_claims
+
+    fig = {}
+    for robot, (nn, ident, pdg) in {"puma560": (1.0, 0.8, 6.0), "ur5": (3.0, 1.0, 4.0)}.items():
+        prefix = f"tuned.{robot}.ideal"
+        fig[f"{prefix}.budget"] = 24.0
+        for c, worst in (("id", ident), ("pdg", pdg), ("nn", nn)):
+            fig.update({f"{prefix}.{c}.worst": worst, f"{prefix}.{c}.completed": 1.0})
+    tuned = [c for c in evaluate_claims(fig) if "-tuned-" in c.id]
+    inp = SimpleNamespace(findings=SimpleNamespace(
+        tracking=SimpleNamespace(controllers={}, paper_table1_mm=None), realtime=Unavailable("no rt"),
+        analysis=Unavailable("no verification"), studies=Unavailable("no studies"), claims=tuned, bench=None))
+    paragraphs = dict(discussion(inp))
+    assert paragraphs["At equal tuning budget"] == [
+        "With every controller tuned at the same budget, “the NN tracks within 2× of inverse dynamics” holds on "
+        "puma560 ideal (1.25x); does not hold on ur5 ideal (3x); cannot be decided on puma560 realtime, panda ideal.",
+        "With every controller tuned at the same budget, “PD + gravity is several times worse than the NN” holds "
+        "on puma560 ideal (6x); does not hold on ur5 ideal (1.33x); cannot be decided on puma560 realtime, panda "
+        "ideal."]  # the table's pairs are always listed (undecided when not tuned)
