@@ -80,8 +80,9 @@ def _memo(cache: OrderedDict, key: str, make: Callable):
     return value
 
 
-def _model_and_scenario(config: Config):
-    """The worker's model and scenario of ``config``, from its process memo.
+def model_and_scenario(config: Config):
+    """The model and scenario of ``config``, from this process's memo (a worker's, or the tuner's
+    client checking its cases).
 
     The model depends on ``[model]`` and ``[friction]``; the scenario (inverse kinematics of
     the whole circle, the costly part of a short run) also on the trajectory's geometry, not on
@@ -113,7 +114,7 @@ def run_task(task: RunTask) -> RunOutcome:
     config = config_from_dict(dict(task.config), f"sweep run {task.run_key}")
     digest = config.digest()
     try:
-        model, scenario = _model_and_scenario(config)
+        model, scenario = model_and_scenario(config)
         config = resolve_gains(model, config)
         run = simulate(model, scenario, config, task.controller)
     except ScenarioError as exc:
@@ -150,7 +151,7 @@ def warm_worker(config: Mapping, controllers: Sequence[str]) -> dict:
     (for :func:`benchmark_sweep`, so its timings exclude the start-up of a worker); returns
     :func:`ospnn.sim.compiled.build_counts`."""
     cfg = config_from_dict(dict(config), "warm-up")
-    model, scenario = _model_and_scenario(cfg)
+    model, scenario = model_and_scenario(cfg)
     for c in controllers:
         build_loop(model, scenario, cfg, c)
     return build_counts().to_dict()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import tempfile
 import time
 from dataclasses import dataclass
@@ -48,8 +47,8 @@ class TuneBenchmark(Result):
 def benchmark_tune(config: Config | None = None, trials_per_controller: int = 6, duration: float = 20.0,
                    workers: int | None = None, repeats: int = 2) -> TuneBenchmark:
     """Time the shipped ``paper`` spec at ``trials_per_controller`` trials of ``duration`` s runs,
-    held-out runs left out, on 1 worker and on ``workers`` (default one per core), alternately
-    ``repeats`` times, each into a new database; the best of each."""
+    held-out runs left out, on a warmed cluster of 1 worker, then on one of ``workers`` (default one
+    per core), ``repeats`` times each, each into a new database; the best of each."""
     import dataclasses
 
     config = config or Config()
@@ -57,22 +56,23 @@ def benchmark_tune(config: Config | None = None, trials_per_controller: int = 6,
     model = load_model(config=config)
     base = tuning_base(spec, config, "ideal", model)
     parallel = workers or local_workers()
-    best: dict[int, tuple[float, float]] = {}
-    with tempfile.TemporaryDirectory(prefix="ospnn-tune-bench-") as tmp, contextlib.ExitStack() as stack:
-        clients = {n: stack.enter_context(dask_client(n)) for n in sorted({1, parallel})}
-        for client in clients.values():
-            client.run(warm_worker, base.to_dict(), spec.controllers)
-        for rep in range(repeats):
-            for n, client in clients.items():
-                db = Path(tmp) / f"tune-{n}-{rep}.sqlite"
-                t0 = time.perf_counter()
-                run_tune(spec, config, "ideal", db=db, client=client, show_progress=False)
-                wall = time.perf_counter() - t0
-                from ospnn.sim.tune.database import read_trials
+    from ospnn.sim.tune.database import read_trials
 
-                run_wall = float(read_trials(db)["wall_s"].sum())
-                if n not in best or wall < best[n][0]:
-                    best[n] = (wall, run_wall)
+    best: dict[int, tuple[float, float]] = {}
+    with tempfile.TemporaryDirectory(prefix="ospnn-tune-bench-") as tmp:
+        # one cluster at a time: an idle second cluster beside the timed one slowed the 2-worker
+        # tuning by half (measured: 3.4 s alone, 5.3 s beside a 1-worker cluster)
+        for n in sorted({1, parallel}):
+            with dask_client(n) as client:
+                client.run(warm_worker, base.to_dict(), spec.controllers)
+                for rep in range(repeats):
+                    db = Path(tmp) / f"tune-{n}-{rep}.sqlite"
+                    t0 = time.perf_counter()
+                    run_tune(spec, config, "ideal", db=db, client=client, show_progress=False)
+                    wall = time.perf_counter() - t0
+                    run_wall = float(read_trials(db)["wall_s"].sum())
+                    if n not in best or wall < best[n][0]:
+                        best[n] = (wall, run_wall)
     total = trials_per_controller * len(spec.controllers)
     (serial, serial_runs), (par, _) = best[1], best[parallel]
     return TuneBenchmark(trials=total, workers=parallel, duration_s=duration, serial_s=serial, parallel_s=par,

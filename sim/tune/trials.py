@@ -18,9 +18,9 @@ import numpy as np
 from ospnn.core.cache import content_key
 from ospnn.core.config import SHIPPED_ROBOT_NAMES, Config, flatten, merge, nested, with_scenario
 from ospnn.sim.gains import resolve_gains
-from ospnn.sim.scenario import ScenarioError, make_scenario
+from ospnn.sim.scenario import ScenarioError
 from ospnn.sim.sweep.plan import RunTask
-from ospnn.sim.sweep.worker import RunOutcome
+from ospnn.sim.sweep.worker import RunOutcome, model_and_scenario
 from ospnn.sim.tune.spec import Case, Dimension, TuneSpec, TuneSpecError
 from ospnn.symbolic.model import SymbolicModel
 
@@ -133,7 +133,7 @@ def check_cases(spec: TuneSpec, base: Config, model: SymbolicModel) -> None:
     for kind, cases in (("training", spec.training), ("held_out", spec.held_out)):
         for case in cases:
             try:
-                make_scenario(model, case_config(base, case))
+                model_and_scenario(case_config(base, case))  # memoised: a second tuning of the robot checks at once
             except ScenarioError as exc:
                 raise TuneSpecError(f"{spec.source}: {kind} '{case.label}' cannot run on {model.description.name}: "
                                     f"{exc}") from None
